@@ -1,0 +1,1 @@
+"""Calibration and uncertainty engine (emcee) behind ``luxsim calibrate``."""

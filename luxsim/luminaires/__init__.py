@@ -1,0 +1,1 @@
+"""Luminaire models: one interface, one implementation per kind."""
