@@ -5,17 +5,21 @@ The public API::
     import luxsim
     results = luxsim.solve("room.usda", quality="standard")
     results.grids[0].stats   # {'E_avg_lux': ..., 'E_min_lux': ..., 'E_max_lux': ..., 'U0': ...}
+
+    prep = luxsim.prepare("room.usda", quality="draft")     # geometry once
+    ev = prep.evaluate(flux_scale=[0.9, 1.1])              # re-solve for other fluxes
+    scene = luxsim.read_stage("room.usda")                  # the Scene model alone
+
+What a result's ``ci95_lux`` contains is defined in :mod:`luxsim.error_budget`.
 """
 
-__version__ = "0.1.0"
+from ._version import __version__
+from .errors import InputError, LuxsimError
+from .pipeline import prepare, solve
+from .prepared import Evaluation, PreparedScene
+from .results import Results
+from .scene import Scene
+from .usd.read import read_stage
 
-from .errors import InputError, LuxsimError  # noqa: E402
-
-
-def solve(*args, **kwargs):
-    """See :func:`luxsim.pipeline.solve`."""
-    from .pipeline import solve as _solve
-    return _solve(*args, **kwargs)
-
-
-__all__ = ["solve", "InputError", "LuxsimError", "__version__"]
+__all__ = ["solve", "prepare", "PreparedScene", "Evaluation", "read_stage", "Results", "Scene",
+           "InputError", "LuxsimError", "__version__"]

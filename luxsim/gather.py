@@ -14,11 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .mesh import Patches
-from .raycast import RayCaster
+from .raycast import RayCaster, resolve_hits
 from .sampling import cosine_hemisphere
-from .transport.formfactors import resolve_hits
 
-__all__ = ["GatherResult", "final_gather", "gather_hits", "gather_from_hits"]
+__all__ = ["GatherResult", "gather_hits", "gather_from_hits"]
 
 _RAY_CHUNK = 1 << 20
 
@@ -49,7 +48,7 @@ def gather_hits(points_m: np.ndarray, normals: np.ndarray, patches: Patches, cas
     """Patches seen along stratified cosine-weighted rays from each sensor.
 
     The geometry part of the final gather; it does not depend on the radiosity, so a solve that
-    only changes reflectances or fluxes reuses it (:mod:`luxsim.prepared`).
+    only changes reflectances or fluxes reuses it (:class:`luxsim.prepared.PreparedScene`).
 
     Returns
     -------
@@ -108,24 +107,3 @@ def gather_from_hits(hits: np.ndarray, radiosity: np.ndarray) -> GatherResult:
     else:
         err, err_tot = np.zeros((S, K)), np.zeros(S)
     return GatherResult(mean, err, err_tot, n)
-
-
-def final_gather(points_m: np.ndarray, normals: np.ndarray, patches: Patches, caster: RayCaster,
-                 radiosity: np.ndarray, rays_per_sensor: int, rng: np.random.Generator) -> GatherResult:
-    """Gather the reflected exitance seen from each sensor (:func:`gather_hits` + :func:`gather_from_hits`).
-
-    Parameters
-    ----------
-    points_m : ndarray (S, 3)
-        Sensor positions, metres.
-    normals : ndarray (S, 3)
-        Unit sensor normals.
-    patches : Patches
-    caster : RayCaster
-    radiosity : ndarray (N, K)
-        Reflected exitance per patch and band, lm/m^2.
-    rays_per_sensor : int
-    rng : numpy.random.Generator
-    """
-    hits = gather_hits(points_m, normals, patches, caster, rays_per_sensor, rng)
-    return gather_from_hits(hits, radiosity)

@@ -8,7 +8,7 @@ import numpy as np
 
 from .scene import Scene, SensorGrid
 
-__all__ = ["en12464_spacing_m", "workplane_grid"]
+__all__ = ["en12464_spacing_m", "workplane_grid", "grids_to_solve"]
 
 
 def en12464_spacing_m(longer_side_m: float) -> float:
@@ -46,3 +46,26 @@ def workplane_grid(scene: Scene, height_m: float = 0.75, margin_m: float = 0.5) 
     floor = lo[up_axis] if scene.up[up_axis] > 0 else hi[up_axis]
     pts[:, up_axis] = floor + np.sign(scene.up[up_axis]) * height_m
     return SensorGrid("/luxsim/Workplane", pts, scene.up[None], generated=True)
+
+
+def grids_to_solve(scene: Scene, make_default_grid: bool = True) -> tuple[list[SensorGrid], list[str]]:
+    """The scene's calculation grids, or the generated work plane when it has none.
+
+    Parameters
+    ----------
+    scene : Scene
+    make_default_grid : bool
+        Add :func:`workplane_grid` when the scene has no grid.
+
+    Returns
+    -------
+    grids : list of SensorGrid
+    warnings : list of str
+        Says so when a grid was generated.
+    """
+    grids = list(scene.grids)
+    if grids or not make_default_grid:
+        return grids, []
+    g = workplane_grid(scene)
+    return [g], [f"the stage has no calculation grid: made {g.path}, {g.n_points} points 0.75 m above "
+                 f"the floor, 0.5 m in from the walls (EN 12464-1 spacing)"]

@@ -1,7 +1,9 @@
-"""Patches from surfaces: uniform subdivision to a target edge length, vertex connectivity."""
+"""Patches from surfaces: uniform subdivision to a target edge length, adaptive refinement at
+illuminance gradients, vertex connectivity."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -9,7 +11,7 @@ import numpy as np
 from .sampling import triangle_areas, triangle_normals
 from .scene import Scene
 
-__all__ = ["Patches", "mesh_scene", "refine_patches", "subdivide_triangles", "find_parallelograms",
+__all__ = ["Patches", "mesh_scene", "refine_patches", "adaptive_subdivision", "patch_edge_for", "subdivide_triangles", "find_parallelograms",
            "subdivide_parallelograms"]
 
 
@@ -291,3 +293,75 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
         n_front=n_front,
         back_twin=back_twin,
     )
+
+
+def patch_edge_for(scene: Scene, patch_edge_m: float, min_divisions: int) -> float:
+    """The patch edge used for a scene: the preset's, but at most diagonal / ``min_divisions``.
+
+    Parameters
+    ----------
+    scene : Scene
+    patch_edge_m : float
+        The preset's largest patch edge, metres.
+    min_divisions : int
+        Small scenes (a Cornell box) get at least this many patches along their bounding-box
+        diagonal.
+
+    Returns
+    -------
+    float
+        Metres.
+    """
+    lo, hi = scene.bounds_m()
+    diag = float(np.linalg.norm(hi - lo))
+    return min(patch_edge_m, diag / min_divisions) if diag > 0 else patch_edge_m
+
+
+#: ``illuminance_at(points_m (P, 3), normals (P, 3), occluders_m (T, 3, 3)) -> E_lux (P,)``
+IlluminanceProbe = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def adaptive_subdivision(scene: Scene, patches: Patches, illuminance_at: IlluminanceProbe,
+                         levels: int, threshold: float) -> Patches:
+    """Split patches at illuminance gradients (shadow boundaries, luminaire footprints).
+
+    Each round evaluates the illuminance (``illuminance_at``: the pipeline passes the direct
+    light, which carries every sharp gradient; the inter-reflected part is smooth and judging it
+    would cost an extra form-factor pass per round) at every front patch's centre and near its
+    three corners, and splits the patches whose corners differ from the centre by more than
+    ``threshold`` of (the centre value + 5 % of the scene mean); flat, evenly lit walls stay
+    coarse.  Patches are never split below 1/2^levels of the uniform edge.
+
+    Parameters
+    ----------
+    scene : Scene
+    patches : Patches
+        The uniform mesh.
+    illuminance_at : callable
+        Illuminance in lx at points with normals, occluded by the given front-patch triangles.
+    levels : int
+        Rounds of splitting (each halves the edge of the patches it splits).
+    threshold : float
+        Relative corner-to-centre difference that triggers a split.
+
+    Returns
+    -------
+    Patches
+    """
+    base_edge = np.linalg.norm(patches.corners_m[:, [1, 2, 0]] - patches.corners_m, axis=2).max()
+    min_edge = base_edge / 2 ** levels * 0.999
+    for _ in range(levels):
+        nf = patches.n_front
+        c = patches.corners_m[:nf]
+        cen = patches.centroids_m[:nf]
+        nrm = patches.normals[:nf]
+        probe = np.concatenate([cen[:, None], c + 0.1 * (cen[:, None] - c)], axis=1)  # (nf, 4, 3)
+        E = np.asarray(illuminance_at(probe.reshape(-1, 3), np.repeat(nrm, 4, axis=0), c)).reshape(nf, 4)
+        ref = E[:, 0] + 0.05 * max(float(E[:, 0].mean()), 1e-300)
+        spread = np.abs(E[:, 1:] - E[:, :1]).max(axis=1)
+        edge = np.linalg.norm(c[:, [1, 2, 0]] - c, axis=2).max(axis=1)
+        split = (spread > threshold * ref) & (edge > 2 * min_edge)
+        if not split.any():
+            break
+        patches = refine_patches(scene, patches, split)
+    return patches

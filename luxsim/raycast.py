@@ -9,11 +9,16 @@ triangle they start on.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from embreex import rtcore_scene as _rtcs
 from embreex.mesh_construction import TriangleMesh as _TriangleMesh
 
-__all__ = ["RayCaster"]
+if TYPE_CHECKING:  # typing only: the mesh module does not depend on ray casting, nor this on it
+    from .mesh import Patches
+
+__all__ = ["RayCaster", "resolve_hits"]
 
 _CHUNK = 1 << 20  # rays per Embree call: bounds the temporary float32 copies
 
@@ -158,3 +163,29 @@ class RayCaster:
                                   dists=tmax[sel].astype(np.float32), query="OCCLUDED")
             blocked[sel] = np.asarray(res) >= 0
         return blocked
+
+
+def resolve_hits(patches: "Patches", triangle: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Map Embree triangle hits to the patch whose side was hit (-1: missed or absorbed back side).
+
+    The caster is built from the front patches (``patches.corners_m[:patches.n_front]``); a ray
+    that arrives against a front patch's normal hit its front, otherwise its back, which is the
+    patch's reversed twin (``patches.back_twin``, -1 for a one-sided surface: absorbed).
+
+    Parameters
+    ----------
+    patches : Patches
+        Anything with ``normals`` (N, 3) and ``back_twin`` (N,) arrays.
+    triangle : ndarray (R,)
+        Front-patch index hit by each ray (from :meth:`RayCaster.intersect`), -1 for a miss.
+    directions : ndarray (R, 3)
+        Ray directions.
+    """
+    tri = np.asarray(triangle)
+    out = np.full(len(tri), -1, dtype=np.int64)
+    hit = tri >= 0
+    t = tri[hit]
+    front_side = np.einsum("ij,ij->i", directions[hit], patches.normals[t]) < 0.0
+    out_hit = np.where(front_side, t, patches.back_twin[t])
+    out[hit] = out_hit
+    return out

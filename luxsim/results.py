@@ -14,10 +14,20 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["GridResult", "Results", "grid_stats", "atomic_write_text"]
+from .render import write_luxmap
+from .spectral import chromaticity
+
+if TYPE_CHECKING:
+    from .mesh import Patches
+    from .prepared import Evaluation
+    from .scene import Scene
+    from .spectral import SpectralSetup
+
+__all__ = ["GridResult", "Results", "grid_stats", "atomic_write_text", "surface_photometry", "grid_results"]
 
 UNITS = {
     "length": "m",
@@ -184,13 +194,104 @@ class Results:
         atomic_write_text(paths["results"], json.dumps(self.to_dict(), indent=1))
         atomic_write_text(paths["sensors"], self.sensors_csv())
         atomic_write_text(paths["patches"], self.patches_csv())
-        from .render import write_luxmap
         for g in self.grids:
             name = "luxmap_" + g.path.strip("/").replace("/", "_") + ".png"
             if len(g.points_m):
                 if write_luxmap(g, out / name):
                     paths[name] = out / name
         return paths
+
+
+def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray, radiosity: np.ndarray,
+                       direct: np.ndarray) -> tuple[list[dict], dict]:
+    """Per-patch exitance and luminance, and their area-weighted means per source prim.
+
+    Exitance M = reflected radiosity + emission (mesh emitters' front side), lm/m^2; a
+    Lambertian surface's luminance is L = M / pi, cd/m^2.
+
+    Parameters
+    ----------
+    scene : Scene
+    patches : Patches
+    incident : ndarray (N, K)
+        Total illuminance arriving at each patch (direct + inter-reflected), lx.
+    radiosity : ndarray (N, K)
+        Reflected exitance, lm/m^2.
+    direct : ndarray (N, K)
+        Direct illuminance, lx.
+
+    Returns
+    -------
+    surfaces : list of dict
+        One row per source prim (area-weighted means).
+    table : dict of arrays
+        One entry per patch (what ``patches.csv`` holds).
+    """
+    prim_paths = np.asarray(scene.surfaces.prim_paths, dtype=object)
+    emitted = np.zeros(patches.n)
+    front = np.arange(patches.n) < patches.n_front
+    for lum in scene.luminaires:
+        if lum.kind == "mesh" and lum.emitting_area_m2 > 0:
+            sel = (prim_paths[patches.prim_index] == lum.path) & (front | lum.two_sided)
+            emitted[sel] += lum.flux_lm / lum.emitting_area_m2
+    M = radiosity.sum(axis=1) + emitted
+    E = incident.sum(axis=1)
+    Ed = direct.sum(axis=1)
+    A = patches.areas_m2
+    surfaces = []
+    for k in np.unique(patches.prim_index):  # one row per prim (few), sums vectorised
+        sel = patches.prim_index == k
+        a = A[sel].sum()
+        surfaces.append({"path": str(prim_paths[k]), "area_m2": float(a), "patches": int(sel.sum()),
+                         "illuminance_avg_lux": float((A[sel] * E[sel]).sum() / a),
+                         "illuminance_direct_avg_lux": float((A[sel] * Ed[sel]).sum() / a),
+                         "exitance_avg_lm_m2": float((A[sel] * M[sel]).sum() / a),
+                         "luminance_avg_cd_m2": float((A[sel] * M[sel]).sum() / a / np.pi)})
+    table = {"prim": prim_paths[patches.prim_index], "centroid_m": patches.centroids_m,
+             "normal": patches.normals, "area_m2": A, "illuminance_lux": E, "exitance_lm_m2": M,
+             "luminance_cd_m2": M / np.pi}
+    return surfaces, table
+
+
+def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", near_field: np.ndarray,
+                 luminaire_paths: list[str]) -> list[GridResult]:
+    """Per-grid results of one evaluation: total, direct and indirect lux, ci95, colour.
+
+    Parameters
+    ----------
+    grids : list of SensorGrid
+        In the order their points were stacked for the solve.
+    evaluation : Evaluation
+        Sensor direct light per luminaire, the gather per band, the combined interval.
+    setup : SpectralSetup
+        XYZ per lux of each luminaire's direct light and of each band's reflected light.
+    near_field : ndarray (S, n_luminaires), bool
+        Pairs treated as near field of a photometric luminaire.
+    luminaire_paths : list of str
+
+    Returns
+    -------
+    list of GridResult
+    """
+    Ed_lum = evaluation.sensor_direct_lux
+    gat = evaluation.gather
+    Ed = Ed_lum.sum(axis=1)
+    Ei = gat.illuminance_lux.sum(axis=1)
+    ci95 = evaluation.ci95_lux
+    XYZ = Ed_lum @ setup.luminaire_xyz_per_lux + gat.illuminance_lux @ setup.band_xyz_per_lux
+    xy, cct = chromaticity(XYZ) if len(XYZ) else (np.zeros((0, 2)), np.zeros(0))
+    out, start = [], 0
+    for g in grids:  # a few grids
+        sl = slice(start, start + g.n_points)
+        start += g.n_points
+        out.append(GridResult(
+            path=g.path, points_m=g.points_m, normals=g.normals,
+            illuminance_lux=Ed[sl] + Ei[sl], direct_lux=Ed[sl], indirect_lux=Ei[sl],
+            ci95_lux=ci95[sl], generated=g.generated,
+            extra={"XYZ": XYZ[sl], "chromaticity_xy": xy[sl], "cct_K": cct[sl],
+                   "near_field_luminaires": [[luminaire_paths[j] for j in np.flatnonzero(r)]
+                                             for r in near_field[sl]]}))
+    return out
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:

@@ -41,7 +41,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -55,6 +55,9 @@ with warnings.catch_warnings():
 
 from .errors import InputError
 from .scene import Spectrum
+
+if TYPE_CHECKING:
+    from .scene import Luminaire, Scene
 
 __all__ = [
     "K_M",
@@ -82,6 +85,8 @@ __all__ = [
     "weighting_spd",
     "illuminance_from_irradiance",
     "chromaticity",
+    "SpectralSetup",
+    "spectral_setup",
 ]
 
 K_M: float = 683.002
@@ -904,3 +909,88 @@ def chromaticity(XYZ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         xy[ok] = good[:, :2] / good.sum(axis=1, keepdims=True)
         cct[ok] = np.asarray(XYZ_to_CCT_Ohno2013(good)).reshape(-1, 2)[:, 0]
     return xy, cct
+
+
+# --------------------------------------------------------------------------- bands of a scene
+class SpectralSetup:
+    """Bands, per-band reflectances and per-luminaire band fractions for one scene.
+
+    Made by :func:`spectral_setup`.
+
+    Attributes
+    ----------
+    bands : BandSet
+    material_rho : ndarray (n_materials, K)
+        Luminous-weighted band reflectances.
+    luminaire_fractions : ndarray (n_luminaires, K)
+        Share of each luminaire's lumens in each band.
+    band_xyz_per_lux : ndarray (K, 3)
+        CIE XYZ per lux of reflected light in each band.
+    luminaire_xyz_per_lux : ndarray (n_luminaires, 3)
+        CIE XYZ per lux of each luminaire's direct light.
+    """
+
+    def __init__(self, bands, material_rho, luminaire_fractions, band_xyz, lum_xyz):
+        self.bands = bands
+        self.material_rho = material_rho
+        self.luminaire_fractions = luminaire_fractions
+        self.band_xyz_per_lux = band_xyz
+        self.luminaire_xyz_per_lux = lum_xyz
+
+    @property
+    def K(self) -> int:
+        return self.bands.K
+
+
+def _luminaire_spd(lum: "Luminaire") -> np.ndarray:
+    """A luminaire's relative SPD on the reference grid (CIE D65 when it has none)."""
+    return to_reference_grid(lum.spectrum if lum.spectrum is not None else d65())
+
+
+def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, return_inputs: bool = False
+                   ) -> "SpectralSetup | tuple[SpectralSetup, np.ndarray, np.ndarray]":
+    """Choose the computation bands for a scene ("model only what the scene requires").
+
+    Parameters
+    ----------
+    scene : Scene
+    tolerance : float
+        Largest relative change of the inter-reflection proxy band-averaging may cause.
+    bands : int, optional
+        Force this many bands (``--bands``).
+    return_inputs : bool
+        Also return the weighting SPD W (81,) and the materials' reflectances (n_materials, 81).
+
+    Returns
+    -------
+    SpectralSetup, or (SpectralSetup, W, reflectances) with ``return_inputs``.
+
+    Raises
+    ------
+    InputError
+        ``bands`` outside [1, 81].
+    """
+    spds = [_luminaire_spd(l) for l in scene.luminaires]
+    W = weighting_spd([l.flux_lm for l in scene.luminaires], spds)
+    refl = [to_reference_grid(m.reflectance_spectrum) if m.reflectance_spectrum is not None
+            else np.full(N_SAMPLES, m.reflectance) for m in scene.materials]
+    if bands is not None:
+        if not 1 <= int(bands) <= N_SAMPLES:
+            raise InputError("--bands", f"must be between 1 and {N_SAMPLES}, got {bands}")
+        bs = make_bands(int(bands), W)
+        bs.reason = f"K = {bs.K} set by the user (--bands)"
+    else:
+        bs = choose_bands(refl, W, tolerance)
+    rho = np.array([band_reflectance(r, W, bs) for r in refl]).reshape(len(refl), bs.K)
+    # grey materials are exactly their stated value in every band
+    for i, m in enumerate(scene.materials):
+        if m.reflectance_spectrum is None:
+            rho[i] = m.reflectance
+    frac = np.array([band_flux_fractions(s, bs) for s in spds]).reshape(len(spds), bs.K)
+    xyz_b = band_xyz_per_lux(W, bs)
+    one = make_bands(1, W)
+    xyz_l = np.array([band_xyz_per_lux(s, one)[0] for s in spds]).reshape(len(spds), 3)
+    setup = SpectralSetup(bs, rho, frac, xyz_b, xyz_l)
+    if return_inputs:
+        return setup, W, np.asarray(refl, dtype=np.float64).reshape(len(refl), N_SAMPLES)
+    return setup

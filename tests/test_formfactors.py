@@ -26,7 +26,7 @@ from luxsim.transport.analytic import point_to_polygon_form_factor, triangle_irr
 from luxsim.transport.ff_analytic import (adjacent_pairs, analytic_raw, collapsed_gauss_rule,
                                           near_field_form_factors, pair_form_factors)
 from luxsim.transport.formfactors import (FORM_FACTOR_METHODS, compute_form_factors, enforce_reciprocity,
-                                          estimate_form_factor_memory, monte_carlo_form_factors)
+                                          estimate_form_factor_memory)
 from luxsim.transport.hemicube import hemicube_pixels
 
 from scenes import box_surfaces
@@ -338,7 +338,8 @@ def test_monte_carlo_big_patches_unbiased():
     s = _surfaces([_quad([0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]),
                    _quad([0, 0, 0], [0, 0, 1], [1, 0, 1], [1, 0, 0])])
     p, c = _mesh(s, 10.0)
-    ff = monte_carlo_form_factors(p, c, 16384, np.random.default_rng(3), closed=False)
+    ff = compute_form_factors(p, c, "monte-carlo", rays_per_patch=16384, rng=np.random.default_rng(3),
+                              closed=False, near_field=False)
     exact = f_perpendicular_rectangles(1, 1, 1)
     err = _aggregate(ff.matrix, p, 0, 1) / exact - 1
     print(f"\nMC, 2 patches per square, no near field: error {err * 100:+.3f} %")

@@ -39,6 +39,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..mesh import Patches
+from ..seeds import require_rng
 from ..raycast import RayCaster
 from .analytic import triangle_irradiance_factor
 
@@ -195,7 +196,7 @@ def pair_form_factors(patches: Patches, i: np.ndarray, j: np.ndarray, n_pts: int
         When given, one shadow ray per (point, non-touching pair), towards a uniformly random
         point of j, multiplies that point's factor by its visibility.  None: unoccluded.
     rng : numpy.random.Generator, optional
-        For the shadow-ray targets (default: seed 0).
+        For the shadow-ray targets (required; see :mod:`luxsim.seeds`).
     eps_m : float, optional
         Corners of j within this distance of the tangent plane at x count as below it, metres
         (default 1e-9 of the scene extent), so coplanar neighbours give exactly 0.
@@ -211,11 +212,12 @@ def pair_form_factors(patches: Patches, i: np.ndarray, j: np.ndarray, n_pts: int
     if len(i) == 0:
         return out
     eps_m = _scene_eps(patches) if eps_m is None else eps_m
-    rng = np.random.default_rng(0) if rng is None else rng
     pv = patches.patch_vertices
     shared = (pv[i][:, :, None] == pv[j][:, None, :]).any(axis=2)  # (K, 3) corners of i shared with j
     count = shared.sum(axis=1)
     n_far = max(1, int(round(np.sqrt(max(int(n_pts), 1)))))
+    if caster is not None and (count == 0).any():  # only non-touching pairs cast shadow rays
+        rng = require_rng(rng, "pair_form_factors with visibility")
     groups = [(count == 0, collapsed_gauss_rule(n_far), caster)]
     for c in range(3):  # the 7 rules: far, and (edge, vertex) x pivot corner
         groups.append(((count == 2) & ~shared[:, c], collapsed_gauss_rule(EDGE_POINTS, c, "edge"), None))

@@ -26,7 +26,7 @@ log-singular derivative (see ``ff_analytic``).  Each row keeps its sampled sum (
 entries absorb the difference: a ratio estimator).
 
 Every estimate is then made to satisfy reciprocity (A_i F_ij = A_j F_ji) and the row sums it
-should have (1 for a closed scene) by a symmetric diagonal scaling (``enforce_reciprocity``),
+should have (1 for a closed scene) by a symmetric diagonal scaling (:mod:`.ff_correction`),
 after combining A_i F_ij and A_j F_ji by inverse variance (the smaller patch's estimate wins).
 The memory the matrix needs is estimated, and checked against the machine, before anything is
 allocated (``estimate_form_factor_memory``).
@@ -43,13 +43,15 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..mesh import Patches
-from ..raycast import RayCaster
+from ..seeds import require_rng
+from ..raycast import RayCaster, resolve_hits
 from ..sampling import cosine_hemisphere, points_on_triangles
 from .ff_analytic import analytic_raw, near_field_form_factors
+from .ff_correction import FormFactorCorrection, correct_form_factors, enforce_reciprocity
 from .hemicube import hemicube_pixel_count, hemicube_raw
 
-__all__ = ["FormFactors", "FORM_FACTOR_METHODS", "compute_form_factors", "monte_carlo_form_factors",
-           "monte_carlo_raw", "estimate_form_factor_memory", "enforce_reciprocity", "resolve_hits",
+__all__ = ["FormFactors", "FORM_FACTOR_METHODS", "compute_form_factors", "split_form_factors",
+           "monte_carlo_raw", "estimate_form_factor_memory", "enforce_reciprocity",
            "apply_near_field"]
 
 _RAY_CHUNK = 1 << 20
@@ -86,6 +88,8 @@ class FormFactors:
         Touching (i, j) pairs whose sampled entry was replaced analytically.
     closed : bool
         Whether the rows were scaled to 1 (closed enclosure).
+    correction : FormFactorCorrection or None
+        What the reciprocity and closure correction changed.
     """
 
     matrix: sp.csr_matrix
@@ -97,31 +101,11 @@ class FormFactors:
     memory_bytes: int = 0
     near_field_pairs: int = 0
     closed: bool = False
+    correction: FormFactorCorrection | None = None
 
     @property
     def nnz(self) -> int:
         return int(self.matrix.nnz)
-
-
-def resolve_hits(patches: Patches, triangle: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Map Embree triangle hits to the patch whose side was hit (-1: missed or absorbed back side).
-
-    Parameters
-    ----------
-    patches : Patches
-    triangle : ndarray (R,)
-        Front-patch index hit by each ray (from :meth:`RayCaster.intersect`), -1 for a miss.
-    directions : ndarray (R, 3)
-        Ray directions.
-    """
-    tri = np.asarray(triangle)
-    out = np.full(len(tri), -1, dtype=np.int64)
-    hit = tri >= 0
-    t = tri[hit]
-    front_side = np.einsum("ij,ij->i", directions[hit], patches.normals[t]) < 0.0
-    out_hit = np.where(front_side, t, patches.back_twin[t])
-    out[hit] = out_hit
-    return out
 
 
 def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
@@ -322,7 +306,7 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     hemicube_resolution : int
         Hemicube resolution R (even): 3 R^2 rays per patch.
     rng : numpy.random.Generator, optional
-        Every random number (default: seed 0).
+        Every random number (required; see :mod:`luxsim.seeds`).
     closed : bool or None
         True: a closed enclosure, rows are scaled to sum to 1.  None: closed if the
         area-weighted escape fraction of the sampled estimate is below 1e-4 (reliable for the
@@ -364,7 +348,6 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     if method not in FORM_FACTOR_METHODS:
         raise InputError("form factor method",
                          f"unknown method {method!r}; choose one of {', '.join(FORM_FACTOR_METHODS)}")
-    rng = np.random.default_rng(0) if rng is None else rng
     N = patches.n
     samples = _samples_per_patch(method, N, rays_per_patch, hemicube_resolution)
     need = estimate_form_factor_memory(N, samples)
@@ -374,6 +357,7 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
                          f"{method} form factors of {N} patches x {samples} samples needs "
                          f"{need / _GIB:.1f} GiB, machine has {have / _GIB:.1f} GiB (limit "
                          f"{MEMORY_FRACTION:.0%}); use larger patches or fewer rays per patch")
+    rng = require_rng(rng, f"{method} form factors") if method != "analytic" or analytic_visibility else rng
     raw, n_rays = FORM_FACTOR_METHODS[method](
         patches, caster, rng, rays_per_patch=rays_per_patch, hemicube_resolution=hemicube_resolution,
         hemicube_origins=hemicube_origins, analytic_points=analytic_points,
@@ -391,81 +375,74 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     if closed is None:
         closed = escape < 1e-4
     target = np.ones(N) if closed else raw_rows
-    F = enforce_reciprocity(raw, A, target)
+    F, correction = correct_form_factors(raw, A, target)
     per_patch = analytic_points if method == "analytic" else samples
     return FormFactors(F, raw_rows, int(per_patch), int(n_rays), escape, method=method,
-                       memory_bytes=int(need), near_field_pairs=n_nf, closed=bool(closed))
+                       memory_bytes=int(need), near_field_pairs=n_nf, closed=bool(closed), correction=correction)
 
 
-def monte_carlo_form_factors(patches: Patches, caster: RayCaster, rays_per_patch: int,
-                             rng: np.random.Generator, closed: bool | None = None) -> FormFactors:
-    """Monte Carlo form factors without the near-field replacement (former API).
-
-    Equivalent to ``compute_form_factors(patches, caster, "monte-carlo",
-    rays_per_patch=rays_per_patch, rng=rng, closed=closed, near_field=False)``.
-    """
-    return compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=rays_per_patch,
-                                rng=rng, closed=closed, near_field=False)
+def _worse(a: FormFactorCorrection, b: FormFactorCorrection) -> FormFactorCorrection:
+    """Field by field the larger of two corrections (sweeps summed)."""
+    return FormFactorCorrection(*(max(x, y) for x, y in zip(
+        (a.reciprocity_defect, a.closure_correction_max, a.closure_correction_mean, a.row_sum_error),
+        (b.reciprocity_defect, b.closure_correction_max, b.closure_correction_mean, b.row_sum_error))),
+        sweeps=a.sweeps + b.sweeps)
 
 
-def enforce_reciprocity(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndarray,
-                        iterations: int = 200, rtol: float = 1e-12,
-                        weighting: str = "variance") -> sp.csr_matrix:
-    """Make a sampled form-factor matrix reciprocal with prescribed row sums.
+def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays_per_patch: int,
+                       hemicube_resolution: int, closed: bool | None,
+                       rng_a: np.random.Generator, rng_b: np.random.Generator,
+                       rng_near: np.random.Generator | None = None
+                       ) -> tuple[FormFactors, tuple[FormFactors, ...]]:
+    """Form factors with their own Monte Carlo error: two independent half-ray estimates.
 
-    The two estimates of the symmetric quantity G_ij = A_i F_ij = A_j F_ji are combined into
-    one symmetric G; a symmetric diagonal scaling D G D with d_i (G d)_i = A_i r_i then
-    restores the row sums r (closure) without breaking the symmetry.  F' = diag(1/A) D G D.
-
-    ``weighting="variance"`` (default) combines them by inverse variance.  A hit-count
-    estimate of A_i F_ij with n rays per patch has variance ~ A_i (A_i F_ij) / n, so
-
-        G_ij = A_i A_j (F_ij + F_ji) / (A_i + A_j),
-
-    dominated by the smaller patch, whose rays resolve the pair far better: a 1 mm^2 patch
-    beside a 10 m^2 wall keeps its own row even when one of the wall's rays happens to hit it
-    (the plain mean would then inflate the small patch's factor to the wall ~10^3-fold).  For
-    equal areas both rules are the same.  ``weighting="mean"``: G = (A F + (A F)^T) / 2.
+    Monte Carlo: the mean of two independent half-ray estimates, each made reciprocal and
+    closed (the mean is reciprocal with the right row sums too), sharing one deterministic
+    analytic near field for touching patches; the difference of the two halves gives the
+    form-factor Monte Carlo error of whatever is computed from F
+    (:func:`luxsim.error_budget.pooled_half_sigma`).  Hemicube / analytic: one estimate from
+    ``rng_a``, no halves.
 
     Parameters
     ----------
-    F : sparse (N, N)
-    areas_m2 : ndarray (N,)
-    row_sums : ndarray (N,)
-        Target row sums (1 for a closed scene, the sampled ones otherwise).
-    iterations : int
-        Maximum scaling sweeps.
-    rtol : float
-        Stop when every row sum is within this relative tolerance.
-    weighting : {"variance", "mean"}
-        How the two estimates of each pair are combined.
+    patches : Patches
+    caster : RayCaster
+        Built from ``patches.corners_m[:patches.n_front]``.
+    method : str
+        A key of ``FORM_FACTOR_METHODS``.
+    rays_per_patch : int
+        Monte Carlo rays per patch in total (split between the halves).
+    hemicube_resolution : int
+    closed : bool or None
+        See :func:`compute_form_factors`.
+    rng_a, rng_b : numpy.random.Generator
+        The two halves' streams.
+    rng_near : numpy.random.Generator, optional
+        The near field's stream (unused with one ring: it is deterministic).
 
     Returns
     -------
-    scipy.sparse.csr_matrix
+    form_factors : FormFactors
+        The weighted mean (Monte Carlo) or the only estimate.
+    halves : tuple of FormFactors
+        The two halves (empty for hemicube / analytic).
     """
-    A = np.asarray(areas_m2, dtype=np.float64)
-    F = sp.csr_matrix(F, dtype=np.float64)
-    if weighting == "variance":
-        H = (F + F.T).tocoo()
-        r, c = H.row, H.col
-        G = sp.csr_matrix((H.data * (A[r] * A[c] / np.maximum(A[r] + A[c], 1e-300)), (r, c)), shape=F.shape)
-    elif weighting == "mean":
-        G = sp.diags(A) @ F
-        G = ((G + G.T) * 0.5).tocsr()
-    else:
-        raise ValueError(f"unknown weighting {weighting!r}")
-    target = A * np.asarray(row_sums, dtype=np.float64)
-    d = np.ones(len(A))
-    has = np.asarray(G.sum(axis=1)).ravel() > 0
-    for _ in range(iterations):
-        Gd = G @ d
-        cur = d * Gd
-        err = np.abs(cur[has] - target[has]) / np.maximum(target[has], 1e-300)
-        if not len(err) or err.max() < rtol:
-            break
-        d[has] = np.sqrt(d[has] * target[has] / np.maximum(Gd[has], 1e-300))
-    D = sp.diags(d)
-    out = (sp.diags(1.0 / np.where(A > 0, A, 1.0)) @ D @ G @ D).tocsr()
-    out.eliminate_zeros()
-    return out
+    if method != "monte-carlo":
+        ff = compute_form_factors(patches, caster, method, rays_per_patch=rays_per_patch,
+                                  hemicube_resolution=hemicube_resolution, rng=rng_a, closed=closed)
+        return ff, ()
+    na = max(1, rays_per_patch // 2)
+    nb = max(1, rays_per_patch - na)
+    nfv = near_field_form_factors(patches, 1, caster=caster, rng=rng_near)
+    fa = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a, closed=closed,
+                              near_field_values=nfv)
+    fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
+                              near_field_values=nfv)
+    wa = na / (na + nb)
+    F = (wa * fa.matrix + (1 - wa) * fb.matrix).tocsr()
+    raw = wa * fa.raw_row_sums + (1 - wa) * fb.raw_row_sums
+    esc = wa * fa.escape_fraction + (1 - wa) * fb.escape_fraction
+    mean = FormFactors(F, raw, na + nb, fa.n_rays + fb.n_rays, esc, method="monte-carlo",
+                       memory_bytes=fa.memory_bytes, near_field_pairs=fa.near_field_pairs,
+                       closed=fa.closed, correction=_worse(fa.correction, fb.correction))
+    return mean, (fa, fb)

@@ -32,7 +32,8 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..mesh import Patches
-from ..raycast import RayCaster
+from ..seeds import require_rng
+from ..raycast import RayCaster, resolve_hits
 from ..sampling import points_on_triangles, tangent_frames
 
 __all__ = ["hemicube_pixels", "hemicube_raw", "hemicube_pixel_count"]
@@ -102,7 +103,7 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
     resolution : int
         Hemicube resolution R (3 R^2 rays per patch).
     rng : numpy.random.Generator, optional
-        Source of the per-patch rotation angles about the normal (default: seed 0).
+        Source of the per-patch rotation angles about the normal (required; see :mod:`luxsim.seeds`).
     origins : {"centroid", "stratified"}
         ``"centroid"``: the classic hemicube, every pixel ray leaves i's centroid (a point
         estimate of the area average; biased by O(h^2) for patches of size h).
@@ -117,9 +118,8 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
     n_rays : int
         Rays cast.
     """
-    from .formfactors import resolve_hits  # formfactors imports this module
 
-    rng = np.random.default_rng(0) if rng is None else rng
+    rng = require_rng(rng, "hemicube_raw")
     N = patches.n
     local, dF = hemicube_pixels(resolution)
     P = len(dF)

@@ -513,7 +513,7 @@ def _grid(prim, M: np.ndarray, builder: _Builder, up: np.ndarray):
 
 
 # ------------------------------------------------------------------------------------ traversal
-def read_stage(path_or_stage) -> Scene:
+def read_stage(path_or_stage: "str | os.PathLike | object") -> Scene:
     """Read a USD stage into a Scene (SI units, stage world frame in metres).
 
     Parameters

@@ -1,0 +1,189 @@
+"""A scene with all its geometry computed, re-solvable for other reflectances and fluxes.
+
+:func:`luxsim.pipeline.prepare` makes a :class:`PreparedScene`; :meth:`PreparedScene.evaluate`
+solves the radiosity system for given reflectances / flux scales and gathers it at the sensors,
+reusing the mesh, the Embree scene, the direct light, the form factors and the gather rays.
+The emcee checks (:mod:`luxsim.calibration`) call it thousands of times.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import spectral
+from .error_budget import Z95, combined_sigma, pooled_half_sigma
+from .gather import GatherResult, gather_from_hits
+from .mesh import Patches
+from .quality import Quality
+from .radiosity import SolveResult, solve_radiosity
+from .raycast import RayCaster
+from .scene import Scene
+from .spectral import SpectralSetup
+from .transport.formfactors import FormFactors
+
+__all__ = ["PreparedScene", "Evaluation"]
+
+
+@dataclass
+class PreparedScene:
+    """Everything about a scene that does not depend on reflectances or luminaire fluxes.
+
+    Geometry is computed once (mesh, Embree build, direct light per luminaire, form factors,
+    the final-gather rays' hits); :meth:`evaluate` then only re-solves the radiosity system, so
+    sampling reflectance spectra or flux scales (the emcee checks) costs one sparse solve per
+    evaluation.
+
+    Attributes
+    ----------
+    scene : Scene
+    quality : Quality
+    seed : int
+    grids : list of SensorGrid
+        The grids solved (the scene's, or the generated work plane).
+    warnings : list of str
+    spectral : SpectralSetup
+    weighting : ndarray (81,)
+        The band-weighting SPD (fixed at preparation).
+    reflectance_81 : ndarray (n_materials, 81)
+        Each material's reflectance on the reference grid.
+    patches : Patches
+    caster : RayCaster
+    form_factors : FormFactors
+    patch_direct_lux : ndarray (N, n_luminaires)
+        Patch-average direct illuminance per luminaire at its stated flux, lx.
+    sensor_direct_lux : ndarray (S, n_luminaires)
+    near_field : ndarray (S, n_luminaires), bool
+    gather_hits : ndarray (S, n_rays)
+    patch_edge_m : float
+    timings_s : dict
+    form_factor_halves : tuple of FormFactors
+        The two independent half-ray estimates whose mean is ``form_factors``.
+    n_uniform_patches : int
+        Patches before adaptive subdivision.
+    sensor_direct_stderr_lux : ndarray (S, n_luminaires)
+        Shadow-ray standard error of ``sensor_direct_lux``.
+    """
+
+    scene: Scene
+    quality: Quality
+    seed: int
+    grids: list
+    warnings: list
+    spectral: SpectralSetup
+    weighting: np.ndarray
+    reflectance_81: np.ndarray
+    patches: Patches
+    caster: RayCaster
+    form_factors: FormFactors
+    patch_direct_lux: np.ndarray
+    sensor_direct_lux: np.ndarray
+    near_field: np.ndarray
+    gather_hits: np.ndarray
+    patch_edge_m: float
+    timings_s: dict = field(default_factory=dict)
+    form_factor_halves: tuple = ()
+    n_uniform_patches: int = 0
+    sensor_direct_stderr_lux: np.ndarray | None = None
+
+    def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
+        """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""
+        if reflectance_81 is None:
+            return self.spectral.material_rho
+        r = np.asarray(reflectance_81, dtype=np.float64)
+        return np.asarray(spectral.band_reflectance(r, self.weighting, self.spectral.bands)).reshape(len(r), -1)
+
+    def evaluate(self, reflectance_81: np.ndarray | None = None, flux_scale: np.ndarray | None = None,
+                 material_rho: np.ndarray | None = None, solver: str | None = None, tol: float | None = None,
+                 callback: Callable | None = None, form_factor_error: bool = False) -> "Evaluation":
+        """Solve the radiosity for given reflectances and flux scales, reusing all geometry.
+
+        Parameters
+        ----------
+        reflectance_81 : ndarray (n_materials, 81), optional
+            Reflectance spectra on the reference grid (default: the scene's).
+        flux_scale : ndarray (n_luminaires,), optional
+            Multiplies each luminaire's flux (default 1).
+        material_rho : ndarray (n_materials, K), optional
+            Band reflectances directly (overrides ``reflectance_81``).
+        solver, tol : optional
+            Override the quality preset's solver and tolerance.
+        form_factor_error : bool
+            Also solve with each half-ray form-factor estimate and estimate the sensors'
+            form-factor Monte Carlo error from their difference (two more solves).
+        callback : callable(iteration, residual, B), optional
+            Called by the solver after each iteration.
+
+        Returns
+        -------
+        Evaluation
+        """
+        q = self.quality
+        n_lum = len(self.scene.luminaires)
+        scale = np.ones(n_lum) if flux_scale is None else np.asarray(flux_scale, dtype=np.float64).reshape(n_lum)
+        mrho = self.band_reflectance(reflectance_81) if material_rho is None else np.asarray(material_rho, float)
+        rho = mrho[self.patches.material_index]
+        frac = self.spectral.luminaire_fractions * scale[:, None]
+        E0 = self.patch_direct_lux @ frac if n_lum else np.zeros((self.patches.n, self.spectral.K))
+        sol = solve_radiosity(self.form_factors.matrix, rho, E0, self.patches.areas_m2,
+                              method=solver or q.solver, tol=q.tolerance if tol is None else tol,
+                              callback=callback)
+        gat = gather_from_hits(self.gather_hits, sol.radiosity)
+        Ed_lum = self.sensor_direct_lux * scale[None] if n_lum else np.zeros((len(self.gather_hits), 0))
+        ff_sigma = None
+        if form_factor_error and self.form_factor_halves:
+            E_half = []
+            for half in self.form_factor_halves:
+                s_h = solve_radiosity(half.matrix, rho, E0, self.patches.areas_m2, method=solver or q.solver,
+                                      tol=q.tolerance if tol is None else tol)
+                E_half.append(gather_from_hits(self.gather_hits, s_h.radiosity).illuminance_lux.sum(axis=1))
+            ff_sigma = pooled_half_sigma(E_half[0], E_half[1], gat.illuminance_lux.sum(axis=1),
+                                         [g.n_points for g in self.grids])
+        d_sig = None
+        if self.sensor_direct_stderr_lux is not None and n_lum:
+            d_sig = np.sqrt(((self.sensor_direct_stderr_lux * scale[None]) ** 2).sum(axis=1))
+        return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig)
+
+
+@dataclass
+class Evaluation:
+    """One radiosity solve on a PreparedScene.
+
+    Attributes
+    ----------
+    solution : SolveResult
+    rho, E0 : ndarray (N, K)
+        Patch band reflectances and direct illuminance, lx.
+    sensor_direct_lux : ndarray (S, n_luminaires)
+    gather : GatherResult
+        Indirect illuminance at the sensors (per band) and its standard error.
+    form_factor_sigma_lux : ndarray (S,) or None
+        Standard error of the sensor illuminance due to form-factor sampling, lx (when asked).
+    direct_sigma_lux : ndarray (S,) or None
+        Shadow-ray standard error of the sensors' direct illuminance, lx.
+    """
+
+    solution: SolveResult
+    rho: np.ndarray
+    E0: np.ndarray
+    sensor_direct_lux: np.ndarray
+    gather: GatherResult
+    form_factor_sigma_lux: np.ndarray | None = None
+    direct_sigma_lux: np.ndarray | None = None
+
+    @property
+    def illuminance_lux(self) -> np.ndarray:
+        """Total sensor illuminance (S,), lx."""
+        return self.sensor_direct_lux.sum(axis=1) + self.gather.illuminance_lux.sum(axis=1)
+
+    @property
+    def sigma_lux(self) -> np.ndarray:
+        """Combined Monte Carlo standard error (gather, form factors if estimated, shadow rays), lx."""
+        return combined_sigma(self.gather.stderr_total_lux, self.form_factor_sigma_lux, self.direct_sigma_lux)
+
+    @property
+    def ci95_lux(self) -> np.ndarray:
+        """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
+        return Z95 * self.sigma_lux
