@@ -96,7 +96,7 @@ def _cmd_solve(args) -> int:
     _print_table(res)
     print(f"energy balance residual: {er['energy_balance_residual']:.2e}   form-factor escape fraction: "
           f"{er['form_factor_escape_fraction']:.2e}   time: {res.timings_s['total']:.1f} s")
-    print("ci95/lx: largest half-width of the 95 % Monte Carlo interval on the grid (gather + form factors)")
+    print("ci95/lx: largest half-width of the 95 % interval on the grid; it contains: " + er["ci95_note"])
     for w in res.warnings:
         print(f"warning: {w}")
     print("wrote " + ", ".join(str(p) for p in paths.values()))
@@ -104,7 +104,9 @@ def _cmd_solve(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from luxsim._version import __version__
     parser = argparse.ArgumentParser(prog="luxsim", description="Lighting-design simulator (spectral radiosity on OpenUSD)")
+    parser.add_argument("--version", action="version", version=f"luxsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_solve(sub)
     from . import calibrate, validate

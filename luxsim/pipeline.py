@@ -41,6 +41,7 @@ from .quality import Quality, get_quality
 from .raycast import RayCaster
 from .results import Results, grid_results, surface_photometry
 from .scene import Scene
+from .seeds import stage_rng
 from .spectral import spectral_setup
 from .transport.direct import direct_illuminance
 from .transport.formfactors import split_form_factors
@@ -95,7 +96,6 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     sensor_pts = np.concatenate([g.points_m for g in grids]) if grids else np.zeros((0, 3))
     sensor_nrm = np.concatenate([g.normals for g in grids]) if grids else np.zeros((0, 3))
     clock.lap("read")
-    rng = np.random.default_rng(seed)
 
     report("spectral", 0.05)
     setup, weighting, reflectance_81 = spectral_setup(scene, q.band_tolerance, bands, return_inputs=True)
@@ -115,8 +115,10 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     if q.adaptive_levels > 0 and scene.luminaires:
         report("adaptive subdivision", 0.17)
 
+        rng_adaptive = stage_rng(seed, "adaptive")
+
         def direct_probe(points, normals, occluders):
-            return direct_illuminance(points, normals, scene.luminaires, RayCaster(occluders), rng,
+            return direct_illuminance(points, normals, scene.luminaires, RayCaster(occluders), rng_adaptive,
                                       q.emitter_subdivision, q.shadow_samples).sum(axis=1)
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
@@ -124,23 +126,26 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         clock.lap("adaptive")
 
     report("direct", 0.2)
-    patch_direct = patch_direct_illuminance(patches, scene.luminaires, caster, rng, q.direct_points_per_patch,
+    patch_direct = patch_direct_illuminance(patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"),
+                                            q.direct_points_per_patch,
                                             q.emitter_subdivision, q.shadow_samples)
     sensor_direct, near, sensor_direct_err = direct_illuminance(
-        sensor_pts, sensor_nrm, scene.luminaires, caster, rng, q.emitter_subdivision, q.sensor_shadow_rays,
+        sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
+        q.sensor_shadow_rays,
         return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True)
     clock.lap("direct")
 
     report("form factors", 0.35)
     ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
                                     hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
-                                    rng_a=rng, rng_b=rng, rng_near=rng)
+                                    rng_a=stage_rng(seed, "form_factors_a"),
+                                    rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
     if ff.correction is not None:
         warnings.extend(ff.correction.warnings())
     clock.lap("form_factors")
 
     report("gather rays", 0.6)
-    hits = gather_hits(sensor_pts, sensor_nrm, patches, caster, q.gather_rays, rng)
+    hits = gather_hits(sensor_pts, sensor_nrm, patches, caster, q.gather_rays, stage_rng(seed, "gather"))
     clock.lap("gather_rays")
     return PreparedScene(scene, q, int(seed), grids, warnings, setup, weighting, reflectance_81, patches, caster,
                          ff, patch_direct, sensor_direct, near, hits, edge, clock.timings_s, halves, n_uniform,

@@ -13,7 +13,7 @@ from .errors import InputError
 __all__ = ["Quality", "PRESETS", "get_quality"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Quality:
     """Knobs of one solve.
 
@@ -80,14 +80,22 @@ class Quality:
 
 
 PRESETS: dict[str, Quality] = {
-    "draft": Quality("draft", 0.5, 6, 64, 256, 3, 4, 1, tolerance=1e-4, band_tolerance=0.02,
-                     sensor_shadow_rays=64),
-    "standard": Quality("standard", 0.25, 10, 256, 1024, 4, 8, 4, tolerance=1e-6, band_tolerance=0.005,
-                        adaptive_levels=1),
-    "high": Quality("high", 0.15, 16, 1024, 4096, 6, 16, 9, tolerance=1e-7, band_tolerance=0.002,
-                    adaptive_levels=2, sensor_shadow_rays=1024),
-    "reference": Quality("reference", 0.1, 24, 2048, 16384, 8, 32, 9, tolerance=1e-9, band_tolerance=0.0005,
-                         adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096),
+    "draft": Quality(
+        name="draft", patch_edge_m=0.5, min_divisions=6, rays_per_patch=64, gather_rays=256,
+        emitter_subdivision=3, shadow_samples=4, direct_points_per_patch=1, tolerance=1e-4,
+        band_tolerance=0.02, sensor_shadow_rays=64),
+    "standard": Quality(
+        name="standard", patch_edge_m=0.25, min_divisions=10, rays_per_patch=256, gather_rays=1024,
+        emitter_subdivision=4, shadow_samples=8, direct_points_per_patch=4, tolerance=1e-6,
+        band_tolerance=0.005, adaptive_levels=1),
+    "high": Quality(
+        name="high", patch_edge_m=0.15, min_divisions=16, rays_per_patch=1024, gather_rays=4096,
+        emitter_subdivision=6, shadow_samples=16, direct_points_per_patch=9, tolerance=1e-7,
+        band_tolerance=0.002, adaptive_levels=2, sensor_shadow_rays=1024),
+    "reference": Quality(
+        name="reference", patch_edge_m=0.1, min_divisions=24, rays_per_patch=2048, gather_rays=16384,
+        emitter_subdivision=8, shadow_samples=32, direct_points_per_patch=9, tolerance=1e-9,
+        band_tolerance=0.0005, adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096),
 }
 
 

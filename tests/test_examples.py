@@ -246,15 +246,19 @@ def test_office_grids(office):
 # Cornell box: data copies
 # ------------------------------------------------------------------------------------------------
 
-def test_cornell_data_copies_and_provenance():
+def test_cornell_data_copies_match_their_provenance():
+    """Every copied file has the md5 recorded in PROVENANCE.md (runs on every machine)."""
     prov = (CORNELL_DIR / "PROVENANCE.md").read_text()
     for f in DATA_FILES:
         digest = hashlib.md5((CORNELL_DIR / f).read_bytes()).hexdigest()
         assert f"`{f}` | `{digest}`" in prov, f"PROVENANCE.md md5 for {f} is stale"
-        if SHARED_CORNELL.is_dir():
-            assert (SHARED_CORNELL / f).read_bytes() == (CORNELL_DIR / f).read_bytes(), f
-    if SHARED_CORNELL.is_dir():
-        assert sorted(p.name for p in SHARED_CORNELL.iterdir()) == sorted(DATA_FILES)
+
+
+@pytest.mark.skipif(not SHARED_CORNELL.is_dir(), reason=f"{SHARED_CORNELL} (the shared data folder) is not on this machine")
+def test_cornell_data_copies_are_byte_identical_to_the_shared_folder():
+    for f in DATA_FILES:
+        assert (SHARED_CORNELL / f).read_bytes() == (CORNELL_DIR / f).read_bytes(), f
+    assert sorted(p.name for p in SHARED_CORNELL.iterdir()) == sorted(DATA_FILES)
 
 
 # ------------------------------------------------------------------------------------------------

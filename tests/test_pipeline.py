@@ -54,12 +54,15 @@ def test_closed_room_average_indirect_matches_flux_balance(rho):
     assert avg_ind == pytest.approx(exact, rel=0.005)
 
 
-def test_scene_without_luminaires_is_zero_lux_with_warning():
-    sc = scene(box_surfaces((3, 3, 3)), [], [grid([[1.5, 1.5, 1]], [[0, 0, 1]])])
-    sc.warnings.append("the stage has no luminaires: every illuminance is 0 lx")
-    res = luxsim.solve(sc, quality="draft")
+def test_stage_without_luminaires_is_zero_lux_with_warning():
+    """A USD stage with a room and a sensor but no light: 0 lx, and the reader says why."""
+    from usdtools import box_room, new_stage, sensors
+    stage = new_stage()
+    box_room(stage, "/World/Room", (3, 3, 3))
+    sensors(stage, "/World/Grid", [(1.5, 1.5, 1.0)])
+    res = luxsim.solve(stage, quality="draft")
     assert res.grids[0].illuminance_lux.tolist() == [0.0]
-    assert any("no luminaires" in w for w in res.warnings)
+    assert any("no luminaires" in w for w in res.warnings), res.warnings
 
 
 def test_default_workplane_grid_en12464():

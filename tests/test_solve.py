@@ -17,7 +17,6 @@ from luxsim.radiosity import (
     METHODS,
     SolveResult,
     choose_method,
-    estimate_memory_bytes,
     prepare_problem,
     relative_residual,
     solve_radiosity,
@@ -466,15 +465,6 @@ def test_result_and_helpers(scene):
     assert isinstance(res, SolveResult) and res.radiosity.shape == (n, 2)
     assert res.matvecs > 0 and res.tolerance == 1e-6 and res.method == "gauss-seidel"
     assert relative_residual(F, rho, E0, A, res.radiosity) == pytest.approx(res.residual)
-    sizes = [estimate_memory_bytes(n_, 50 * n_, 3, m) for m in ALL + ["auto"]
-             for n_ in (1000, 10_000)]
-    assert all(isinstance(s, int) and s > 0 for s in sizes)
-    assert estimate_memory_bytes(10_000, 10**7, 3, "krylov") > \
-        estimate_memory_bytes(10_000, 10**6, 3, "krylov")
-    assert estimate_memory_bytes(10_000, 10**6, 3, "auto") >= \
-        estimate_memory_bytes(10_000, 10**6, 3, "gauss-seidel")
-    with pytest.raises(ValueError):
-        estimate_memory_bytes(10, 10, 1, "nope")
 
 
 @settings(max_examples=30, deadline=None)

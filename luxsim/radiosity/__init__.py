@@ -84,7 +84,6 @@ __all__ = [
     "AUTO_KRYLOV_THRESHOLD",
     "choose_method",
     "relative_residual",
-    "estimate_memory_bytes",
     "RadiosityProblem",
     "prepare_problem",
 ]
@@ -270,60 +269,3 @@ def solve_radiosity(F: Any, rho: Any, E0: Any, areas: Any, method: str = "auto",
                        converged=bool(res <= tol), tolerance=tol, history=list(out.history),
                        message=out.message, error_bound=problem.error_bound(res),
                        extras={**common, **out.extras})
-
-
-def estimate_memory_bytes(n_patches: int, nnz: int, n_bands: int, method: str = "auto") -> int:
-    """Working memory a solve allocates beyond its inputs, bytes (an upper estimate).
-
-    Counts the validated copies of ``rho``, ``E0`` (if they need converting), the solver's
-    (N, K) float64 work arrays and its matrix copies (index arrays int32 below 2**31 non-zeros,
-    else int64).  A copy of ``F`` itself is included only where the method makes one (a CSR
-    float64 canonical ``F`` is used in place).
-
-    Parameters
-    ----------
-    n_patches : int
-        N.
-    nnz : int
-        Stored non-zeros of ``F``.
-    n_bands : int
-        K.
-    method : str
-        A key of :data:`METHODS` or ``"auto"`` (the larger of its two candidates).
-
-    Returns
-    -------
-    int
-        Estimated peak bytes.
-    """
-    n, z, k = int(n_patches), int(nnz), int(n_bands)
-    if min(n, z, k) < 0:
-        raise ValueError("n_patches, nnz and n_bands must be >= 0")
-    name = str(method).lower()
-    if name == "auto":
-        return max(estimate_memory_bytes(n, z, k, "gauss-seidel"),
-                   estimate_memory_bytes(n, z, k, "krylov"))
-    if name not in METHODS:
-        raise ValueError(f"unknown radiosity method {method!r}; choose one of "
-                         f"{', '.join(['auto', *METHODS])}")
-    f8 = 8
-    idx = 4 if max(z, n) < 2**31 else 8
-    block = n * k * f8                              # one (N, K) float64 array
-    csr = z * (f8 + idx) + (n + 1) * idx            # one CSR/CSC copy of F
-    base = 4 * block + 3 * n * f8                   # rho, E0, rho*E0, output; row sums etc.
-    if name == "jacobi":
-        work = 3 * block
-    elif name == "gauss-seidel":
-        low = (z + n) // 2 + n                      # lower triangle + stored diagonal
-        work = (low * idx + (n + 1) * idx + k * low * f8   # shared structure, K data arrays
-                + low * (3 * f8 + 2 * idx)          # per-band construction temporaries
-                + z * (f8 + 2 * idx + 1)            # COO split of F (tril / triu)
-                + (z // 2) * (f8 + idx) + (n + 1) * idx    # strict upper U
-                + 5 * block)
-    elif name == "progressive":
-        m = default_batch_size(n, z)
-        per_step = -(-m * z // max(n, 1))           # expected scattered non-zeros per step
-        work = csr + 6 * block + per_step * (f8 + idx) + 3 * m * k * f8
-    else:  # krylov
-        work = 4 * csr + 8 * block                  # G, G^T, G + G^T, Gs; X, R, Z, P, Q, ...
-    return int(base + work)

@@ -14,12 +14,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-__all__ = ["FormFactorCorrection", "correct_form_factors", "enforce_reciprocity",
+__all__ = ["FormFactorCorrection", "correct_form_factors", "enforce_reciprocity", "balance_symmetric",
            "RECIPROCITY_WARN", "CLOSURE_WARN"]
 
 #: Warn when the flux-weighted reciprocity defect of the sampled estimate exceeds this.
-RECIPROCITY_WARN = 0.5
+RECIPROCITY_WARN = 0.25
 #: Warn when the area-weighted mean closure correction of a row exceeds this.
 CLOSURE_WARN = 0.02
 
@@ -31,9 +32,9 @@ class FormFactorCorrection:
     Attributes
     ----------
     reciprocity_defect : float
-        sum |A_i F_ij - A_j F_ji| / sum (A_i F_ij + A_j F_ji) over the sampled estimate: the
-        share of the exchanged flux on which the two directions disagree (Monte Carlo noise
-        of the pairs; 0 for an exact matrix).
+        Area-weighted mean relative change of the row sums made by combining A_i F_ij and
+        A_j F_ji into one reciprocal estimate (before the closure scaling): how much the two
+        directions of the pairs disagree row by row (0 for an exact matrix).
     closure_correction_max : float
         Largest |row sum after - row sum before| of the correction.
     closure_correction_mean : float
@@ -41,7 +42,7 @@ class FormFactorCorrection:
     row_sum_error : float
         Largest |row sum - target| left after the scaling (its convergence).
     sweeps : int
-        Scaling sweeps used.
+        Scaling steps used (fixed-point sweeps + Newton steps).
     """
 
     reciprocity_defect: float
@@ -84,10 +85,17 @@ def _symmetric_estimate(F: sp.csr_matrix, A: np.ndarray, weighting: str) -> sp.c
     raise ValueError(f"unknown weighting {weighting!r}")
 
 
-def _reciprocity_defect(F: sp.csr_matrix, A: np.ndarray) -> float:
-    AF = (sp.diags(A) @ F).tocsr()
-    den = 2.0 * float(AF.sum())
-    return float(abs(AF - AF.T).sum()) / den if den > 0 else 0.0
+def _reciprocity_defect(F: sp.csr_matrix, G: sp.csr_matrix, A: np.ndarray) -> float:
+    """Area-weighted mean |row sum of the reciprocal estimate - sampled row sum| / sampled row sum.
+
+    How far the reciprocity averaging moved each patch's total before the closure scaling:
+    a row-level measure of how much the two directions of the pairs disagree (0 for an exact
+    matrix; Monte Carlo noise, shrinking as 1/sqrt(rays), otherwise).
+    """
+    raw = np.asarray(F.sum(axis=1)).ravel()
+    sym = np.asarray(G.sum(axis=1)).ravel() / np.where(A > 0, A, 1.0)
+    den = float(np.sum(A * raw))
+    return float(np.sum(A * np.abs(sym - raw)) / den) if den > 0 else 0.0
 
 
 def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndarray,
@@ -107,7 +115,7 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     row_sums : ndarray (N,)
         Target row sums (1 for a closed scene, the sampled ones otherwise).
     iterations : int
-        Maximum scaling sweeps.
+        Maximum Newton steps of the scaling (:func:`balance_symmetric`).
     rtol : float
         Stop when every row sum is within this relative tolerance.
     weighting : {"variance", "mean"}
@@ -123,30 +131,95 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     before = np.asarray(F.sum(axis=1)).ravel()
     G = _symmetric_estimate(F, A, weighting)
     target = A * np.asarray(row_sums, dtype=np.float64)
-    d = np.ones(len(A))
-    has = np.asarray(G.sum(axis=1)).ravel() > 0
-    sweeps = 0
-    for sweeps in range(iterations):
-        Gd = G @ d
-        cur = d * Gd
-        err = np.abs(cur[has] - target[has]) / np.maximum(target[has], 1e-300)
-        if not len(err) or err.max() < rtol:
-            break
-        d[has] = np.sqrt(d[has] * target[has] / np.maximum(Gd[has], 1e-300))
-    else:
-        sweeps = iterations
+    d, sweeps = balance_symmetric(G, target, rtol=rtol, max_steps=iterations)
     D = sp.diags(d)
     out = (sp.diags(1.0 / np.where(A > 0, A, 1.0)) @ D @ G @ D).tocsr()
     out.eliminate_zeros()
     after = np.asarray(out.sum(axis=1)).ravel()
     change = np.abs(after - before)
     report = FormFactorCorrection(
-        reciprocity_defect=_reciprocity_defect(F, A),
+        reciprocity_defect=_reciprocity_defect(F, G, A),
         closure_correction_max=float(change.max()) if len(change) else 0.0,
         closure_correction_mean=float(np.sum(A * change) / max(A.sum(), 1e-300)),
-        row_sum_error=float(np.abs(after - np.asarray(row_sums))[has].max()) if has.any() else 0.0,
+        row_sum_error=float(np.abs(after - np.asarray(row_sums)).max()) if len(after) else 0.0,
         sweeps=int(sweeps))
     return out, report
+
+
+def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12, max_steps: int = 200,
+                      warm_sweeps: int = 8) -> tuple[np.ndarray, int]:
+    """Positive d with d_i (G d)_i = t_i for a symmetric non-negative G (symmetric matrix balancing).
+
+    A few sweeps of the classic fixed point d <- sqrt(d t / (G d)) (symmetric Sinkhorn–Knopp)
+    bring d close; Newton's method then converges quadratically where the fixed point crawls
+    (patch areas spanning 10^3-10^4, as with furniture beside walls, need ~1000 sweeps for
+    1e-12).  The Newton system J delta = t - d (G d), J = diag(G d) + diag(d) G, is symmetrised
+    by diag(1/d): (diag(G d / d) + G) delta = t / d - G d, whose matrix is
+    diag(1/d) (diag(P 1) + P) diag(1/d) with P = diag(d) G diag(d) >= 0, positive
+    semi-definite (a signless Laplacian), so it is solved by preconditioned conjugate
+    gradients (the symmetric case of Knight & Ruiz, IMA J. Numer. Anal. 33, 2013).  Steps are
+    shortened to keep d positive.  Rows that have no entries, or a target of 0, get d = 0.
+
+    Parameters
+    ----------
+    G : scipy.sparse.csr_matrix (N, N)
+        Symmetric, non-negative.
+    target : ndarray (N,)
+        Row sums wanted of diag(d) G diag(d), >= 0.
+    rtol : float
+        Stop when every row is within this relative tolerance.
+    max_steps : int
+        Newton steps at most (each a CG solve).
+    warm_sweeps : int
+        Fixed-point sweeps before Newton.
+
+    Returns
+    -------
+    d : ndarray (N,)
+    steps : int
+        Sweeps + Newton steps used.
+    """
+    t_all = np.asarray(target, dtype=np.float64)
+    d = np.zeros(len(t_all))
+    idx = np.flatnonzero((np.asarray(G.sum(axis=1)).ravel() > 0) & (t_all > 0))
+    if not len(idx):
+        return d, 0
+    Gs = G[idx][:, idx].tocsr()
+    t = t_all[idx]
+    x = np.ones(len(idx))
+    steps = 0
+
+    def rel_error(Gx: np.ndarray) -> float:
+        return float(np.max(np.abs(x * Gx - t) / t))
+
+    Gx = Gs @ x
+    for _ in range(warm_sweeps):
+        if rel_error(Gx) < rtol:
+            break
+        x = np.sqrt(x * t / np.maximum(Gx, 1e-300))
+        Gx = Gs @ x
+        steps += 1
+    diag_G = Gs.diagonal()
+    for _ in range(max_steps):
+        err = rel_error(Gx)
+        if err < rtol:
+            break
+        dg = Gx / x
+        M = spla.LinearOperator(Gs.shape, matvec=lambda v, dg=dg: dg * v + Gs @ v, dtype=np.float64)
+        pre = spla.LinearOperator(Gs.shape, matvec=lambda v, p=1.0 / (dg + diag_G): p * v, dtype=np.float64)
+        delta, _ = spla.cg(M, t / x - Gx, rtol=min(0.1, max(err, 1e-14)), maxiter=200, M=pre)
+        neg = delta < 0
+        alpha = min(1.0, 0.95 * float(np.min(x[neg] / -delta[neg]))) if neg.any() else 1.0
+        x_new = x + alpha * delta
+        Gx_new = Gs @ x_new
+        steps += 1
+        if not np.all(np.isfinite(x_new)) or rel_error(Gx_new) > err and alpha < 1e-3:
+            x = np.sqrt(x * t / np.maximum(Gx, 1e-300))  # stalled: a fixed-point sweep instead
+            Gx = Gs @ x
+            continue
+        x, Gx = x_new, Gx_new
+    d[idx] = x
+    return d, steps
 
 
 def enforce_reciprocity(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndarray,
