@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     from importlib import resources
 
     from luxsim.pipeline import prepare
-    from luxsim_validation.uncertainty import evals_per_second
+    from luxsim.calibration.throughput import evals_per_second
 
     scene = resources.files("luxsim_validation").joinpath("scenes", "cornell_box.usda")
     t = time.perf_counter()

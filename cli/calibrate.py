@@ -36,7 +36,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``luxsim calibrate`` with parsed arguments; returns the exit status (0 or 1)."""
-    from luxsim_validation.calibration import run_calibration
+    from luxsim.calibration.run import run_calibration
 
     return run_calibration(args.scene, args.measurements, args.out, quality=args.quality,
                            mcmc_quality=args.mcmc_quality, seed=args.seed,

@@ -427,22 +427,44 @@ def test_millimetre_patch_beside_ten_metre_walls(method):
 
 def test_reciprocity_weighting_keeps_a_small_patch_row():
     """A closed scene of a 1 mm^2 patch (half its rays to each of two 1 m^2 walls) and the two
-    walls (facing each other); one lucky ray of wall 1 (of 4096) hit the small patch.  The
-    inverse-variance combination keeps the small patch's own well-resolved row; the plain mean
-    would let the lucky hit pull nearly all of it onto wall 1."""
+    walls (facing each other); one lucky ray of wall 1 (of 4096) hit the small patch.
+
+    Reciprocity and closure pin this 3-patch matrix completely: rows 1 and 2 sum to 1 and
+    A_1 F_12 = A_2 F_21, so A_1 F_10 = A_2 F_20 and the small patch's row must be (0.5, 0.5)
+    whatever the weighting.  (The former 200-sweep fixed point stopped at 1e-6 and left the
+    plain mean at 0.998 / 0.002, which only np.allclose's default rtol of 1e-5 let pass.)"""
     A = np.array([1e-6, 1.0, 1.0])
     F = sp.csr_matrix(np.array([[0.0, 0.5, 0.5],
                                 [1.0 / 4096, 0.0, 1.0 - 1.0 / 4096],
                                 [0.0, 1.0, 0.0]]))
-    var = enforce_reciprocity(F, A, np.ones(3))
-    mean = enforce_reciprocity(F, A, np.ones(3), weighting="mean")
-    print(f"\nsmall patch row after correction (sampled 0.5, 0.5): variance weighting "
-          f"{var[0, 1]:.4f}, {var[0, 2]:.4f}; plain mean {mean[0, 1]:.4f}, {mean[0, 2]:.4f}")
-    assert var[0, 1] == pytest.approx(0.5, abs=1e-3) and var[0, 2] == pytest.approx(0.5, abs=1e-3)
-    assert mean[0, 1] > 0.9  # what the old rule did
-    for G in (var, mean):
-        assert _reciprocity_error(G, A) < 1e-10
-        assert np.allclose(np.asarray(G.sum(axis=1)).ravel(), 1.0, atol=1e-10)
+    for weighting in ("variance", "mean"):
+        G = enforce_reciprocity(F, A, np.ones(3), weighting=weighting)
+        print(f"\n{weighting}: small patch row {G[0, 1]:.12f}, {G[0, 2]:.12f}")
+        # rows 1, 2 pin A_0 F_0j to 1e-16 absolute, i.e. F_0j to 1e-16 / A_0 = 1e-10
+        assert G[0, 1] == pytest.approx(0.5, abs=1e-9) and G[0, 2] == pytest.approx(0.5, abs=1e-9)
+        assert _reciprocity_error(G, A) < 1e-12
+        assert np.allclose(np.asarray(G.sum(axis=1)).ravel(), 1.0, rtol=0, atol=1e-12)
+
+
+def test_closure_converges_when_patch_areas_span_four_decades():
+    """Furniture beside walls: areas from 2.8e-5 to 0.125 m^2 (4 400x, the rounded-desk case of
+    issue 9).  The symmetric scaling must reach row sums of 1 to 1e-12 (the former fixed point
+    was still 1e-4 off after 200 sweeps) and say so in its report."""
+    from luxsim.transport.ff_correction import correct_form_factors
+    rng = np.random.default_rng(8)
+    N = 400
+    A = np.exp(rng.uniform(np.log(2.8e-5), np.log(0.125), N))
+    W = sp.random(N, N, density=0.05, random_state=9, format="csr")
+    W = (W + W.T).tocsr()
+    W.setdiag(0.0)
+    W.eliminate_zeros()
+    F = sp.diags(1.0 / np.asarray(W.sum(axis=1)).ravel()) @ W  # rows sum to 1, not reciprocal
+    G, report = correct_form_factors(F, A, np.ones(N))
+    rows = np.asarray(G.sum(axis=1)).ravel()
+    print(f"\n{report}")
+    assert np.abs(rows - 1).max() < 1e-12 and report.row_sum_error < 1e-12
+    assert _reciprocity_error(G, A) < 1e-12
+    assert report.reciprocity_defect > 0.01  # the input was far from reciprocal, and it says so
 
 
 # ----------------------------------------------------------------------------- interface, memory

@@ -11,9 +11,13 @@ import numpy as np
 import pytest
 
 from luxsim.errors import InputError
-from luxsim_validation import build_scenes, cases
-from luxsim_validation.cases import Context, load_cases, parse_override, run_case
-from luxsim_validation.report import build_report, render_html, render_junit
+from luxsim.report.document import build_report
+from luxsim.report.render import render_html, render_junit
+from luxsim_validation import build_scenes
+from luxsim_validation.context import Context
+from luxsim_validation.loading import load_cases
+from luxsim_validation.overrides import parse_override
+from luxsim_validation.runners import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
 VAL = ROOT / "validation"

@@ -11,8 +11,11 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from .cases import Context, load_cases, run_case
-from .report import build_report, check_out_dir, write_reports
+from luxsim.report.document import build_report, check_out_dir, write_reports
+
+from .context import Context
+from .loading import load_cases
+from .runners import run_case
 
 __all__ = ["run_suite"]
 

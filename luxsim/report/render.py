@@ -1,59 +1,13 @@
-"""Validation and calibration reports: ``report.json`` (schemas/report.schema.json), ``report.html``
-(tables and inline SVG plots) and ``junit.xml`` (one testcase per case).  All written atomically."""
+"""Text renderings of a report document: ``report.html`` (tables and inline SVG plots) and
+``junit.xml`` (one testcase per case)."""
 
 from __future__ import annotations
 
-import datetime as _dt
 import html
 import json
-import os
-import platform
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
-from luxsim import __version__
-from luxsim.results import atomic_write_text
-
-from .cases import CaseResult, _clean
-
-__all__ = ["REPORT_VERSION", "build_report", "write_reports", "render_html", "render_junit", "check_out_dir"]
-
-REPORT_VERSION = 1
-
-
-def build_report(results: list[CaseResult], *, kind: str, suite: str | None, wall_time_s: float,
-                 extra: dict | None = None) -> dict:
-    """The report as a JSON-ready dict (see ``schemas/report.schema.json``).
-
-    Parameters
-    ----------
-    results : list of CaseResult
-    kind : str
-        ``"validation"`` or ``"calibration"``.
-    suite : str or None
-        Suite name (validation) or None.
-    wall_time_s : float
-    extra : dict, optional
-        Merged at top level (e.g. ``benchmarks``, ``calibration``).
-    """
-    failed = [r.id for r in results if r.status == "fail"]
-    errors = [r.id for r in results if r.status == "error"]
-    rep = {
-        "report_version": REPORT_VERSION,
-        "kind": kind,
-        "luxsim_version": __version__,
-        "suite": suite,
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "host": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
-        "wall_time_s": round(float(wall_time_s), 2),
-        "passed": not failed and not errors and bool(results),
-        "summary": {"cases": len(results), "passed": sum(r.status == "pass" for r in results),
-                    "failed": len(failed), "errors": len(errors), "failed_ids": failed + errors},
-        "cases": [r.to_dict() for r in results],
-    }
-    if extra:
-        rep.update(_clean(extra))
-    return rep
+__all__ = ["render_html", "render_junit"]
 
 
 def _e(x) -> str:
@@ -122,8 +76,15 @@ def render_html(report: dict, plots: dict[str, list] | None = None, title: str |
     Parameters
     ----------
     report : dict
-        From :func:`build_report`.
-    plots : dict case id -> list of (caption, svg)
+        From :func:`luxsim.report.document.build_report`.
+    plots : dict case id -> list of (caption, svg), optional
+    title : str, optional
+        Page title (default ``luxsim <kind> report (<suite> suite)``).
+
+    Returns
+    -------
+    str
+        A self-contained HTML page.
     """
     plots = plots or {}
     t = title or f"luxsim {report['kind']} report" + (f" ({report['suite']} suite)" if report.get("suite") else "")
@@ -184,7 +145,18 @@ def render_html(report: dict, plots: dict[str, list] | None = None, title: str |
 
 
 def render_junit(report: dict) -> str:
-    """JUnit XML: one ``testcase`` per case; failures and errors carry the failing rows/checks."""
+    """JUnit XML: one ``testcase`` per case; failures and errors carry the failing rows/checks.
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`luxsim.report.document.build_report`.
+
+    Returns
+    -------
+    str
+        The XML document.
+    """
     s = report["summary"]
     name = f"luxsim-{report['kind']}" + (f".{report['suite']}" if report.get("suite") else "")
     root = ET.Element("testsuites", name=name, tests=str(s["cases"]), failures=str(s["failed"]),
@@ -206,27 +178,3 @@ def render_junit(report: dict) -> str:
         out.text = "; ".join(f"{k['name']}: {k['value']}" for k in c["checks"])
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-
-
-def check_out_dir(out_dir: str | Path) -> Path:
-    """Create the output folder (or fail early with an InputError naming it)."""
-    from luxsim.errors import InputError
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(str(out), f"cannot create the output folder ({exc.strerror or exc})") from None
-    if not os.access(out, os.W_OK):
-        raise InputError(str(out), "output folder is not writable")
-    return out
-
-
-def write_reports(report: dict, out_dir: str | Path, plots: dict | None = None) -> dict[str, Path]:
-    """Write ``report.json``, ``report.html`` and ``junit.xml`` into ``out_dir`` (atomically)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "report.json", "html": out / "report.html", "junit": out / "junit.xml"}
-    atomic_write_text(paths["json"], json.dumps(report, indent=1, allow_nan=False))
-    atomic_write_text(paths["html"], render_html(report, plots))
-    atomic_write_text(paths["junit"], render_junit(report))
-    return paths

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from luxsim.errors import InputError
+from ..errors import InputError
 
 __all__ = ["METER_CLASS_LIMIT", "RESOLUTION_LUX", "Readings", "read_measurements", "class_sigma_lux",
            "REQUIRED_COLUMNS"]
@@ -53,6 +53,23 @@ def class_sigma_lux(E_lux: float, meter_class: str) -> float:
     """Standard deviation (lx) of a reading ``E_lux`` from a meter of DIN 5032-7 class ``meter_class``.
 
     ``sqrt((f E / sqrt 3)^2 + (0.5 lx / sqrt 3)^2)`` with f from :data:`METER_CLASS_LIMIT`.
+
+    Parameters
+    ----------
+    E_lux : float
+        The reading, lx.
+    meter_class : str
+        ``L``, ``A``, ``B`` or ``C`` (case and surrounding blanks ignored).
+
+    Returns
+    -------
+    float
+        lx.
+
+    Raises
+    ------
+    KeyError
+        An unknown class.
     """
     f = METER_CLASS_LIMIT[meter_class.strip().upper()]
     return math.hypot(f * E_lux / math.sqrt(3.0), 0.5 * RESOLUTION_LUX / math.sqrt(3.0))
@@ -87,6 +104,7 @@ class Readings:
     path: str
 
     def __len__(self) -> int:
+        """Number of readings."""
         return len(self.labels)
 
 
@@ -102,6 +120,14 @@ def _num(text: str, where: str, col: str) -> float:
 
 def read_measurements(path: str | Path) -> Readings:
     """Read a measurements CSV (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Readings
 
     Raises
     ------

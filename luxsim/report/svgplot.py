@@ -1,4 +1,4 @@
-"""Small self-contained SVG plots for the validation report (no matplotlib).
+"""Small self-contained SVG plots for the validation and calibration reports (no matplotlib).
 
 Every function returns an ``<svg>`` string to be inlined in HTML.  Coordinates are computed with
 numpy; loops run over plot elements (points, panels), never over rays or patches.
@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import html
 import math
+from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["error_plot", "scatter_plot", "corner_plot", "trace_plot", "autocorr_plot", "histogram"]
 
@@ -30,6 +32,14 @@ def _nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:
     mag = 10 ** math.floor(math.log10(raw))
     step = min((m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw), default=10 * mag)
     return np.arange(math.ceil(lo / step) * step, hi + 0.5 * step, step)
+
+
+def _title(title: str, width: float, y: int = 15) -> list[str]:
+    """A bold centred title line (none for an empty title)."""
+    if not title:
+        return []
+    return [f'<text x="{width / 2:.0f}" y="{y}" text-anchor="middle" font-family="sans-serif" font-size="13" '
+            f'font-weight="bold">{_esc(title)}</text>']
 
 
 def _fmt(v: float) -> str:
@@ -79,9 +89,7 @@ class _Axes:
                 lab = _fmt(10 ** t) if self.logx else _fmt(t)
                 out.append(f'<line y1="{m["t"]}" y2="{h - m["b"]}" x1="{xx:.1f}" x2="{xx:.1f}" stroke="#eee"/>')
                 out.append(f'<text x="{xx:.1f}" y="{h - m["b"] + 14}" text-anchor="middle" {_FONT}>{lab}</text>')
-        if title:
-            out.append(f'<text x="{w / 2:.0f}" y="16" text-anchor="middle" font-family="sans-serif" '
-                       f'font-size="13" font-weight="bold">{_esc(title)}</text>')
+        out += _title(title, w, 16)
         if xlabel:
             out.append(f'<text x="{(m["l"] + w - m["r"]) / 2:.0f}" y="{h - 6}" text-anchor="middle" {_FONT}>'
                        f'{_esc(xlabel)}</text>')
@@ -97,8 +105,9 @@ def _svg(body: list[str], w=_W, h=_H) -> str:
             + "".join(body) + "</svg>")
 
 
-def error_plot(labels, rel_err, lo=None, hi=None, tolerance=None, title="", ylabel="luxsim / reference - 1 (%)",
-               band=None) -> str:
+def error_plot(labels: Sequence[str], rel_err: ArrayLike, lo: ArrayLike | None = None, hi: ArrayLike | None = None,
+               tolerance: float | None = None, title: str = "", ylabel: str = "luxsim / reference - 1 (%)",
+               band: tuple[ArrayLike, ArrayLike] | None = None) -> str:
     """Relative error per row with optional error bars and a +-tolerance band.
 
     Parameters
@@ -110,8 +119,14 @@ def error_plot(labels, rel_err, lo=None, hi=None, tolerance=None, title="", ylab
         Lower / upper ends of an interval around each error (dimensionless, same frame).
     tolerance : float, optional
         Relative tolerance drawn as a shaded band.
+    title, ylabel : str
     band : (array_like, array_like), optional
-        Per-row interval drawn as grey boxes (e.g. a predictive 95 % interval).
+        Per-row interval drawn as grey boxes (e.g. a predictive 95 % interval), dimensionless.
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
     """
     e = 100 * np.asarray(rel_err, float)
     n = len(e)
@@ -153,9 +168,26 @@ def error_plot(labels, rel_err, lo=None, hi=None, tolerance=None, title="", ylab
     return _svg(out, h=h)
 
 
-def scatter_plot(reference, predicted, pred_err=None, ref_err=None, title="", xlabel="reference (lx)",
-                 ylabel="luxsim (lx)", log=True) -> str:
-    """Predicted against reference with error bars and the y = x line (log axes by default)."""
+def scatter_plot(reference: ArrayLike, predicted: ArrayLike, pred_err: ArrayLike | None = None,
+                 ref_err: ArrayLike | None = None, title: str = "", xlabel: str = "reference (lx)",
+                 ylabel: str = "luxsim (lx)", log: bool = True) -> str:
+    """Predicted against reference with error bars and the y = x line (log axes by default).
+
+    Parameters
+    ----------
+    reference, predicted : array_like (n,)
+        Values in the unit of the axis labels (lx by default).
+    pred_err, ref_err : array_like (n,), optional
+        Half-lengths of the vertical / horizontal error bars, same unit.
+    title, xlabel, ylabel : str
+    log : bool
+        Logarithmic axes (non-positive values are left out).
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
+    """
     r = np.asarray(reference, float)
     p = np.asarray(predicted, float)
     ok = (r > 0) & (p > 0) if log else np.isfinite(r) & np.isfinite(p)
@@ -184,7 +216,7 @@ def scatter_plot(reference, predicted, pred_err=None, ref_err=None, title="", xl
     return _svg(out, 420, 400)
 
 
-def corner_plot(samples, names, truths=None, bins: int = 20, size: int = 520, title="") -> str:
+def corner_plot(samples: ArrayLike, names: Sequence[str], truths: ArrayLike | None = None, bins: int = 20, size: int = 520, title: str = "") -> str:
     """Pairwise 2-D histograms (lower triangle) and 1-D histograms (diagonal) of posterior samples.
 
     Parameters
@@ -193,15 +225,22 @@ def corner_plot(samples, names, truths=None, bins: int = 20, size: int = 520, ti
     names : sequence of str (d,)
     truths : array_like (d,), optional
         Marked with lines (e.g. nominal values).
+    bins : int
+        Histogram bins per axis.
+    size : int
+        Width in pixels.
+    title : str
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
     """
     s = np.asarray(samples, float)
     d = s.shape[1]
     pad, top = 46, 24
     cell = (size - pad - 8) / d
-    out = []
-    if title:
-        out.append(f'<text x="{size / 2:.0f}" y="15" text-anchor="middle" font-family="sans-serif" font-size="13" '
-                   f'font-weight="bold">{_esc(title)}</text>')
+    out = _title(title, size)
     lo = np.percentile(s, 0.5, axis=0)
     hi = np.percentile(s, 99.5, axis=0)
     hi = np.where(hi > lo, hi, lo + 1e-12)
@@ -245,12 +284,23 @@ def corner_plot(samples, names, truths=None, bins: int = 20, size: int = 520, ti
     return _svg(out, size, int(top + d * cell + 32))
 
 
-def trace_plot(chain, names, max_walkers: int = 4, max_points: int = 250, title="") -> str:
+def trace_plot(chain: ArrayLike, names: Sequence[str], max_walkers: int = 4, max_points: int = 250, title: str = "") -> str:
     """Chain traces: one panel per parameter, a few walkers each.
 
     Parameters
     ----------
     chain : ndarray (n_steps, n_walkers, d)
+    names : sequence of str (d,)
+    max_walkers : int
+        Walkers drawn per panel.
+    max_points : int
+        Steps drawn per walker (the chain is subsampled evenly).
+    title : str
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
     """
     c = np.asarray(chain, float)
     n, w, d = c.shape
@@ -258,10 +308,7 @@ def trace_plot(chain, names, max_walkers: int = 4, max_points: int = 250, title=
     idx = np.arange(0, n, step)
     ph = 70
     hgt = 24 + d * ph + 20
-    out = []
-    if title:
-        out.append(f'<text x="{_W / 2:.0f}" y="15" text-anchor="middle" font-family="sans-serif" font-size="13" '
-                   f'font-weight="bold">{_esc(title)}</text>')
+    out = _title(title, _W)
     for k in range(d):
         y0 = 24 + k * ph
         v = c[idx, :max_walkers, k]
@@ -281,8 +328,25 @@ def trace_plot(chain, names, max_walkers: int = 4, max_points: int = 250, title=
     return _svg(out, _W, hgt)
 
 
-def autocorr_plot(n_steps, tau_estimates, names, factor: float = 50.0, title="") -> str:
-    """Integrated autocorrelation time estimates against chain length, with the N / factor line."""
+def autocorr_plot(n_steps: ArrayLike, tau_estimates: ArrayLike, names: Sequence[str], factor: float = 50.0, title: str = "") -> str:
+    """Integrated autocorrelation time estimates against chain length, with the N / factor line.
+
+    Parameters
+    ----------
+    n_steps : array_like (m,)
+        Chain length at each estimate, steps.
+    tau_estimates : array_like (m, d)
+        Estimates per parameter, steps.
+    names : sequence of str (d,)
+    factor : float
+        Draws the line tau = N / factor (the convergence requirement).
+    title : str
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
+    """
     N = np.asarray(n_steps, float)
     T = np.asarray(tau_estimates, float).reshape(len(N), -1)
     ok = np.isfinite(T) & (T > 0)
@@ -309,8 +373,25 @@ def autocorr_plot(n_steps, tau_estimates, names, factor: float = 50.0, title="")
     return _svg(out)
 
 
-def histogram(values, bins: int = 10, range_=None, title="", xlabel="", expected=None) -> str:
-    """A histogram (e.g. SBC ranks) with an optional expected count line."""
+def histogram(values: ArrayLike, bins: int = 10, range_: tuple[float, float] | None = None, title: str = "", xlabel: str = "",
+              expected: float | None = None) -> str:
+    """A histogram (e.g. SBC ranks) with an optional expected count line.
+
+    Parameters
+    ----------
+    values : array_like
+    bins : int
+    range_ : (float, float), optional
+        Histogram range (default: the data's).
+    title, xlabel : str
+    expected : float, optional
+        Expected count per bin, drawn as a dashed line.
+
+    Returns
+    -------
+    str
+        An ``<svg>`` element.
+    """
     v = np.asarray(values, float)
     h_, e_ = np.histogram(v, bins=bins, range=range_)
     top = max(float(h_.max()), float(expected or 0)) * 1.2 or 1.0
