@@ -16,6 +16,7 @@ from luxsim.report.records import CaseResult
 
 from ..context import Context, case_settings
 from .closed_form import run_furnace, run_interreflection_average, run_lumen_round_trip, run_point_illuminance
+from .form_factors import run_form_factor_aggregates
 from .reference import run_reference_points
 from .uncertainty import run_uncertainty_calibration, run_uncertainty_input, run_uncertainty_sbc
 
@@ -26,6 +27,7 @@ RUNNERS: dict[str, Callable[[dict, dict, Context], CaseResult]] = {
     "point_illuminance": run_point_illuminance,
     "interreflection_average": run_interreflection_average,
     "furnace": run_furnace,
+    "form_factor_aggregates": run_form_factor_aggregates,
     "lumen_round_trip": run_lumen_round_trip,
     "reference_points": run_reference_points,
     "uncertainty_input": run_uncertainty_input,
