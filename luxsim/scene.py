@@ -129,14 +129,14 @@ class IntensityDistribution(Protocol):
 
 @dataclass
 class Luminaire:
-    """One light source.
+    """One light source, as data; how it emits is its model's business.
 
-    Two geometric kinds share this class:
+    :func:`luxsim.luminaires.luminaire_model` classifies it (see :mod:`luxsim.luminaires`):
 
     * **area emitters** (``kind`` in ``rect, disk, cylinder, mesh`` without a photometric web):
       Lambertian emission of uniform luminance from ``triangles_m``, front side only unless
       ``two_sided``; the front normal is the emitting direction.
-    * **point-like emitters** (``kind == "point"``, spheres, or any light with a photometric
+    * **point-like emitters** (``kind`` in ``point, sphere``, or any light with a photometric
       ``distribution``): intensity ``I(direction)`` from ``position_m``; ``radius_m`` / the
       triangles give the luminous size for shadow sampling and the near field.
 
@@ -181,11 +181,6 @@ class Luminaire:
         self.triangles_m = np.asarray(self.triangles_m, dtype=np.float64).reshape(-1, 3, 3)
 
     @property
-    def is_area(self) -> bool:
-        """True for a Lambertian area emitter (uniform luminance over ``triangles_m``)."""
-        return self.distribution is None and self.kind not in ("point", "sphere") and len(self.triangles_m) > 0
-
-    @property
     def emitting_area_m2(self) -> float:
         """Area of the emitting triangles, m^2 (times 2 when two-sided)."""
         t = self.triangles_m
@@ -193,12 +188,6 @@ class Luminaire:
             return 0.0
         a = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
         return float(a * (2.0 if self.two_sided else 1.0))
-
-    @property
-    def luminance_cd_m2(self) -> float:
-        """Uniform luminance of a Lambertian area emitter, cd/m^2: L = Phi / (pi A)."""
-        a = self.emitting_area_m2
-        return self.flux_lm / (np.pi * a) if a > 0 else 0.0
 
 
 @dataclass

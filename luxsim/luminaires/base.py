@@ -1,0 +1,154 @@
+"""The luminaire interface: what the transport stages may ask of any light source.
+
+A :class:`LuminaireModel` wraps one :class:`luxsim.scene.Luminaire` (the plain data record read
+from the stage) and knows how that kind of source emits: its declared flux, its emission
+(intensity towards a direction; luminance and area for Lambertian emitters), how to sample
+points on it for shadow rays, the size of its luminous opening and the direct illuminance it
+produces at receiving points.  Units: metres, lumens, candela, lux.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from ..raycast import RayCaster
+from ..scene import Luminaire
+
+__all__ = ["LuminaireModel", "opening_size_m", "PAIR_CHUNK"]
+
+PAIR_CHUNK = 400_000
+"""Receiver x emitter-element pairs evaluated per vectorised chunk (bounds the memory used)."""
+
+
+def opening_size_m(lum: Luminaire) -> float:
+    """Largest dimension of a luminaire's luminous opening (or its sphere's diameter).
+
+    Parameters
+    ----------
+    lum : Luminaire
+
+    Returns
+    -------
+    float
+        The largest axis-aligned extent of ``lum.triangles_m``, metres; ``2 * radius_m`` when the
+        luminaire has no triangles (0 for a true point).
+    """
+    if len(lum.triangles_m):
+        return float(np.ptp(lum.triangles_m.reshape(-1, 3), axis=0).max())
+    return 2.0 * lum.radius_m
+
+
+class LuminaireModel(ABC):
+    """One kind of light source: emission, sampling and direct illuminance.
+
+    Subclasses are registered by :attr:`name` in :data:`luxsim.luminaires.LUMINAIRE_MODELS`;
+    :func:`luxsim.luminaires.luminaire_model` picks one for a :class:`~luxsim.scene.Luminaire`.
+
+    Parameters
+    ----------
+    luminaire : Luminaire
+        The data record this model interprets (kept as :attr:`luminaire`, not copied).
+    """
+
+    name: ClassVar[str]
+    """Registry key of the model."""
+
+    def __init__(self, luminaire: Luminaire) -> None:
+        self.luminaire = luminaire
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.luminaire.path!r}, kind={self.luminaire.kind!r})"
+
+    @property
+    def path(self) -> str:
+        """Source prim path of the luminaire."""
+        return self.luminaire.path
+
+    @property
+    def flux_lm(self) -> float:
+        """Declared total luminous flux leaving the luminaire, lm (after all multipliers)."""
+        return self.luminaire.flux_lm
+
+    @property
+    def opening_size_m(self) -> float:
+        """Largest dimension of the luminous opening (sphere: diameter), metres."""
+        return opening_size_m(self.luminaire)
+
+    @abstractmethod
+    def intensity_cd(self, world_directions: np.ndarray) -> np.ndarray:
+        """Far-field luminous intensity towards world directions.
+
+        Parameters
+        ----------
+        world_directions : ndarray (N, 3)
+            Unit directions from the luminaire outwards, world frame.
+
+        Returns
+        -------
+        ndarray (N,)
+            Intensity, cd (its integral over the sphere of directions is :attr:`flux_lm`).
+        """
+
+    @abstractmethod
+    def sample_points(self, n_receivers: int, n_samples: int, rng: np.random.Generator,
+                      towards: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stratified points on the luminous surface, one independent set per receiver.
+
+        Parameters
+        ----------
+        n_receivers : int
+            P, the number of independent sets.
+        n_samples : int
+            Points wanted per set.
+        rng : numpy.random.Generator
+        towards : ndarray (P, 3), optional
+            Unit directions from the luminaire towards each receiver (needed by models whose
+            visible surface depends on the viewpoint, e.g. spheres).
+
+        Returns
+        -------
+        points : ndarray (P, S, 3)
+            Sample points, world metres.
+        normals : ndarray (P, S, 3)
+            Outward unit normal of the luminous surface at each point.
+        area_weight : ndarray (S,)
+            Area each sample stands for, m^2.
+        """
+
+    @abstractmethod
+    def direct_illuminance(self, points_m: np.ndarray, normals: np.ndarray, caster: RayCaster | None,
+                           rng: np.random.Generator, *, shadow_rays: int, shadow_samples: int,
+                           near_field_sides: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Direct illuminance from this luminaire at receiving points, with shadow rays.
+
+        Parameters
+        ----------
+        points_m : ndarray (P, 3), float64
+            Receiving points, world metres.
+        normals : ndarray (P, 3), float64
+            Unit receiver normals.
+        caster : RayCaster or None
+            Occluding geometry; None means unoccluded.
+        rng : numpy.random.Generator
+            Source of the shadow-ray samples (consumed only where shadow rays are cast).
+        shadow_rays : int
+            Shadow rays per receiver towards an area emitter.
+        shadow_samples : int
+            Shadow rays per receiver towards a spherical luminaire (1: one ray to the centre).
+        near_field_sides : int
+            Largest number of sub-sources per side of a photometric opening in its near field.
+
+        Returns
+        -------
+        E_lux : ndarray (P,)
+            Illuminance, lx.
+        near_field : ndarray (P,), bool
+            The receiver was in the near field (the opening was subdivided for it).
+        stderr_lux : ndarray (P,)
+            Monte Carlo standard error of ``E_lux`` from the shadow rays, lx (0 where none
+            were needed).
+        """
