@@ -94,9 +94,11 @@ def _cmd_solve(args) -> int:
     print(f"solver: {sv['method']}, {sv['iterations']} iterations, residual {sv['residual']:.2e} "
           f"(tolerance {sv['tolerance']:.0e}, {'converged' if sv['converged'] else 'NOT converged'}){bound_txt}")
     _print_table(res)
-    print(f"energy balance residual: {er['energy_balance_residual']:.2e}   form-factor escape fraction: "
-          f"{er['form_factor_escape_fraction']:.2e}   time: {res.timings_s['total']:.1f} s")
-    print("ci95/lx: largest half-width of the 95 % interval on the grid; it contains: " + er["ci95_note"])
+    eb = er["energy_balance"]
+    print(f"energy balance residual (escape counted by rays): {eb['residual']:+.2e} +- {eb['sigma']:.1e}   "
+          f"form-factor escape fraction: {er['form_factor_escape_fraction']:.2e}   time: {res.timings_s['total']:.1f} s")
+    print("ci95/lx: largest half-width of the 95 % interval on the grid: gather + form-factor + shadow-ray noise; "
+          "not the patch-size error (what it contains: error.ci95_note in results.json, luxsim/error_budget.py)")
     for w in res.warnings:
         print(f"warning: {w}")
     print("wrote " + ", ".join(str(p) for p in paths.values()))

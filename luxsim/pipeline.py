@@ -31,7 +31,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ._version import __version__
-from .energy import energy_balance
+from .energy import direct_flux_by_rays, energy_balance
 from .error_budget import CI95_CONTENTS
 from .gather import gather_hits
 from .grids import grids_to_solve
@@ -133,6 +133,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
         q.sensor_shadow_rays,
         return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True)
+    reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
     clock.lap("direct")
 
     report("form factors", 0.35)
@@ -149,7 +150,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     clock.lap("gather_rays")
     return PreparedScene(scene, q, int(seed), grids, warnings, setup, weighting, reflectance_81, patches, caster,
                          ff, patch_direct, sensor_direct, near, hits, edge, clock.timings_s, halves, n_uniform,
-                         sensor_direct_err)
+                         sensor_direct_err, reached, reached_err)
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
@@ -193,7 +194,9 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     incident = ev.E0 + ff.matrix @ sol.radiosity
     surfaces, patch_table = surface_photometry(scene, patches, incident, sol.radiosity, ev.E0)
     balance = energy_balance(float(sum(l.flux_lm for l in scene.luminaires)), patches.areas_m2, ev.rho, ev.E0,
-                             sol.radiosity, incident, ff)
+                             sol.radiosity, incident, ff, float(prep.direct_reached_lm.sum()),
+                             float(np.sqrt((prep.direct_reached_stderr_lm ** 2).sum())))
+    warnings = prep.warnings + balance.warnings()
     clock.lap("results")
     timings = prep.timings_s | clock.timings_s
 
@@ -207,10 +210,12 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                 "converged": sol.converged, "tolerance": sol.tolerance,
                 "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message},
         timings_s=timings | {"total": round(sum(timings.values()), 4)},
-        warnings=prep.warnings,
+        warnings=warnings,
         spectral={"bands": setup.K, "band_edges_nm": setup.bands.edges_nm.tolist(), "reason": setup.bands.reason},
         error={"residual_flux_fraction": sol.residual,
                "energy_balance_residual": balance.residual,
+               "energy_balance": balance.to_dict(),
+               "form_factor_correction": ff.correction.to_dict() if ff.correction else None,
                "form_factor_escape_fraction": ff.escape_fraction,
                "ci95_note": CI95_CONTENTS},
         luminaires=[{"path": l.path, "kind": l.kind, "flux_lm": l.flux_lm} for l in scene.luminaires],

@@ -65,6 +65,9 @@ class PreparedScene:
         Patches before adaptive subdivision.
     sensor_direct_stderr_lux : ndarray (S, n_luminaires)
         Shadow-ray standard error of ``sensor_direct_lux``.
+    direct_reached_lm, direct_reached_stderr_lm : ndarray (n_luminaires,)
+        Each luminaire's flux that reaches a patch, counted with its emission rays, and its
+        standard error, lm (:func:`luxsim.energy.direct_flux_by_rays`; the energy check).
     """
 
     scene: Scene
@@ -87,6 +90,8 @@ class PreparedScene:
     form_factor_halves: tuple = ()
     n_uniform_patches: int = 0
     sensor_direct_stderr_lux: np.ndarray | None = None
+    direct_reached_lm: np.ndarray | None = None
+    direct_reached_stderr_lm: np.ndarray | None = None
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""

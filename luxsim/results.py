@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .luminaires import luminaire_model
 from .render import write_luxmap
 from .spectral import chromaticity
 
@@ -230,8 +231,8 @@ def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray,
     prim_paths = np.asarray(scene.surfaces.prim_paths, dtype=object)
     emitted = np.zeros(patches.n)
     front = np.arange(patches.n) < patches.n_front
-    for lum in scene.luminaires:
-        if lum.kind == "mesh" and lum.emitting_area_m2 > 0:
+    for lum in scene.luminaires:  # few luminaires
+        if luminaire_model(lum).surface_prim is not None and lum.emitting_area_m2 > 0:
             sel = (prim_paths[patches.prim_index] == lum.path) & (front | lum.two_sided)
             emitted[sel] += lum.flux_lm / lum.emitting_area_m2
     M = radiosity.sum(axis=1) + emitted

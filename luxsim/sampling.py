@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["tangent_frames", "stratified_unit_square", "cosine_hemisphere", "points_on_triangles",
+__all__ = ["tangent_frames", "stratified_unit_square", "cosine_hemisphere", "uniform_sphere", "points_on_triangles",
            "triangle_areas", "triangle_normals"]
 
 
@@ -64,6 +64,19 @@ def cosine_hemisphere(normals: np.ndarray, n_samples: int, rng: np.random.Genera
     z = np.sqrt(np.maximum(0.0, 1.0 - u[..., 0]))
     t, b = tangent_frames(n)
     return x[..., None] * t[:, None] + y[..., None] * b[:, None] + z[..., None] * n[:, None]
+
+
+def uniform_sphere(n_samples: int, rng: np.random.Generator) -> np.ndarray:
+    """Stratified uniformly distributed unit directions, shape (n_samples, 3).
+
+    Archimedes' map of a stratified unit square: z = 1 - 2u, phi = 2 pi v (equal areas), so each
+    stratum is an equal solid angle 4 pi / n.
+    """
+    u = stratified_unit_square(1, n_samples, rng)[0]
+    z = 1.0 - 2.0 * u[:, 0]
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = 2.0 * np.pi * u[:, 1]
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
 def points_on_triangles(corners: np.ndarray, n_samples: int, rng: np.random.Generator) -> np.ndarray:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import luxsim
+from luxsim.energy import ENERGY_TOLERANCE
 from luxsim.scene import Surfaces
 from scenes import box_surfaces, grid, point_source, rect_emitter, scene
 
@@ -67,7 +68,12 @@ def test_reflectance_exactly_0_and_1_in_an_open_scene(rho):
         assert np.all(g.indirect_lux == 0.0)
     else:
         assert np.all(g.indirect_lux > 0)
-        # rho = 1: nothing is absorbed, so all 1000 lm escape through the opening
-        assert abs(res.error["energy_balance_residual"]) < 1e-6
+        # rho = 1: nothing is absorbed, so all 1000 lm escape through the opening; the escape is
+        # counted by rays (emission rays, form-factor rays), so the balance closes within its
+        # Monte Carlo noise plus the patch-averaging tolerance of E0
+        eb = res.error["energy_balance"]
+        assert eb["absorbed_lm"] == 0.0
+        assert abs(eb["residual"]) <= 4 * eb["sigma"] + ENERGY_TOLERANCE
+        assert eb["escaped_direct_lm"] + eb["escaped_reflected_lm"] == pytest.approx(1000.0, rel=0.01)
     print(f"rho={rho}: E = {np.round(g.illuminance_lux, 2)} lx, solver {res.solver['method']} "
           f"{res.solver['iterations']} it, energy balance {res.error['energy_balance_residual']:.1e}")

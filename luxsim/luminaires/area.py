@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..raycast import RayCaster
-from ..sampling import stratified_unit_square, triangle_areas
+from ..sampling import cosine_hemisphere, stratified_unit_square, triangle_areas
 from ..scene import Luminaire
 from ..transport.analytic import triangle_irradiance_factor
 from .base import PAIR_CHUNK, LuminaireModel
@@ -127,6 +127,23 @@ class AreaModel(LuminaireModel):
         ``towards`` is not needed (the emitter looks the same from every receiver).
         """
         return emitter_samples(self.luminaire, n_receivers, n_samples, rng)
+
+    @property
+    def surface_prim(self) -> str | None:
+        """An emissive mesh (``kind == "mesh"``) is also reflecting geometry: its own prim."""
+        return self.luminaire.path if self.luminaire.kind == "mesh" else None
+
+    def emission_rays(self, n_rays: int, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Stratified points on the emitter, cosine-distributed directions about their normal
+        (Lambertian); a two-sided emitter sends every other ray from its back face.  Each ray
+        carries Phi * (its point's area share), so the weights sum to Phi exactly."""
+        pts, nrm, wgt = emitter_samples(self.luminaire, 1, n_rays, rng)
+        pts, nrm = pts[0], np.array(nrm[0])
+        if self.luminaire.two_sided:
+            nrm[1::2] *= -1.0
+        dirs = cosine_hemisphere(nrm, 1, rng)[:, 0]
+        return pts, dirs, self.flux_lm * wgt / wgt.sum(), nrm
 
     def direct_illuminance(self, points_m: np.ndarray, normals: np.ndarray, caster: RayCaster | None,
                            rng: np.random.Generator, *, shadow_rays: int, shadow_samples: int = 0,

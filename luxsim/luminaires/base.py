@@ -73,6 +73,11 @@ class LuminaireModel(ABC):
         return self.luminaire.flux_lm
 
     @property
+    def surface_prim(self) -> str | None:
+        """Path of the reflecting prim whose patches carry this emission (an emissive mesh), else None."""
+        return None
+
+    @property
     def opening_size_m(self) -> float:
         """Largest dimension of the luminous opening (sphere: diameter), metres."""
         return opening_size_m(self.luminaire)
@@ -117,6 +122,32 @@ class LuminaireModel(ABC):
             Outward unit normal of the luminous surface at each point.
         area_weight : ndarray (S,)
             Area each sample stands for, m^2.
+        """
+
+    @abstractmethod
+    def emission_rays(self, n_rays: int, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Rays leaving the luminaire, distributed as its emission, each carrying a share of flux.
+
+        Used to count independently where the emitted flux goes (the energy check); the sum of
+        the weights is an unbiased estimate of :attr:`flux_lm`.
+
+        Parameters
+        ----------
+        n_rays : int
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        origins : ndarray (R, 3)
+            World metres.
+        directions : ndarray (R, 3)
+            Unit, world frame.
+        flux_lm : ndarray (R,)
+            Flux each ray carries, lm.
+        origin_normals : ndarray (R, 3) or None
+            Normal of the surface a ray starts on (the ray caster pushes the origin off it);
+            None for rays from a point.
         """
 
     @abstractmethod

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..raycast import RayCaster
-from ..sampling import cosine_hemisphere
+from ..sampling import cosine_hemisphere, uniform_sphere
 from .base import LuminaireModel
 
 __all__ = ["PointModel"]
@@ -54,6 +54,15 @@ class PointModel(LuminaireModel):
         """Hook for sources with a near field: overwrite ``E`` where it applies and return the
         near-field mask (P,).  An isotropic point has none."""
         return np.zeros(len(points), dtype=bool)
+
+    def emission_rays(self, n_rays: int, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, None]:
+        """Stratified uniform directions from the centre, each carrying 4 pi I(direction) / n
+        (an importance weight: unbiased for any intensity distribution, exact in sum for an
+        isotropic one); rays start at the centre (a sphere's own surface is not geometry)."""
+        dirs = uniform_sphere(n_rays, rng)
+        origins = np.broadcast_to(self.luminaire.position_m, dirs.shape).copy()
+        return origins, dirs, 4.0 * np.pi * self.intensity_cd(dirs) / n_rays, None
 
     def direct_illuminance(self, points_m: np.ndarray, normals: np.ndarray, caster: RayCaster | None,
                            rng: np.random.Generator, *, shadow_rays: int = 0, shadow_samples: int,
