@@ -22,7 +22,6 @@ import argparse
 import sys
 import time
 
-import numpy as np
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -114,7 +114,6 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     n_uniform = patches.n
     if q.adaptive_levels > 0 and scene.luminaires:
         report("adaptive subdivision", 0.17)
-
         rng_adaptive = stage_rng(seed, "adaptive")
 
         def direct_probe(points, normals, occluders):
@@ -127,12 +126,10 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
     report("direct", 0.2)
     patch_direct = patch_direct_illuminance(patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"),
-                                            q.direct_points_per_patch,
-                                            q.emitter_subdivision, q.shadow_samples)
+                                            q.direct_points_per_patch, q.emitter_subdivision, q.shadow_samples)
     sensor_direct, near, sensor_direct_err = direct_illuminance(
         sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
-        q.sensor_shadow_rays,
-        return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True)
+        q.sensor_shadow_rays, return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True)
     reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
     clock.lap("direct")
 
@@ -148,9 +145,12 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     report("gather rays", 0.6)
     hits = gather_hits(sensor_pts, sensor_nrm, patches, caster, q.gather_rays, stage_rng(seed, "gather"))
     clock.lap("gather_rays")
-    return PreparedScene(scene, q, int(seed), grids, warnings, setup, weighting, reflectance_81, patches, caster,
-                         ff, patch_direct, sensor_direct, near, hits, edge, clock.timings_s, halves, n_uniform,
-                         sensor_direct_err, reached, reached_err)
+    return PreparedScene(
+        scene=scene, quality=q, seed=int(seed), grids=grids, warnings=warnings, spectral=setup,
+        weighting=weighting, reflectance_81=reflectance_81, patches=patches, caster=caster, form_factors=ff,
+        patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
+        patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
+        sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err)
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",

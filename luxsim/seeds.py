@@ -17,6 +17,8 @@ import zlib
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["STAGES", "stage_rng", "require_rng"]
 
 #: Stage name -> what it samples.  The name (not its position) keys the stream.
@@ -49,9 +51,13 @@ def stage_rng(seed: int, stage: str) -> np.random.Generator:
 
     Raises
     ------
+    InputError
+        ``seed`` is not an integer >= 0.
     KeyError
         Unknown stage name (a typo would otherwise silently share nothing and test nothing).
     """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", f"must be an integer >= 0, got {seed!r}")
     if stage not in STAGES:
         raise KeyError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
     key = zlib.crc32(stage.encode("ascii"))

@@ -128,9 +128,6 @@ class TokenStream:
     def error(self, what: str, line: int | None = None) -> InputError:
         return _fail(self.path, self.line if line is None else line, what)
 
-    def remaining(self) -> int:
-        return len(self.toks) - self.pos
-
     def number(self, what: str) -> tuple[float, int]:
         if self.pos >= len(self.toks):
             raise self.error(

@@ -75,7 +75,7 @@ import numpy as np
 from ._common import RadiosityProblem, SolveOutcome, prepare_problem
 from .iterative import gauss_seidel, jacobi
 from .krylov import krylov
-from .progressive import default_batch_size, progressive
+from .progressive import progressive
 
 __all__ = [
     "SolveResult",

@@ -55,7 +55,7 @@ def _rows_table(rows: list[dict]) -> str:
     for r in rows:
         cls = ' class="badrow"' if r.get("passed") is False else ""
         p = r.get("passed")
-        pstr = "&ndash;" if p is None else (f'<span class="pass">pass</span>' if p else f'<span class="fail">FAIL</span>')
+        pstr = "&ndash;" if p is None else ('<span class="pass">pass</span>' if p else '<span class="fail">FAIL</span>')
         tol = r.get("tolerance_rel")
         cells = [f'<td class="l">{_e(r["label"])}</td>', f"<td>{_num(r.get('reference'))}</td>",
                  f"<td>{_num(r.get('reference_sigma'))}</td>", f"<td>{_num(r.get('luxsim'))}</td>",

@@ -91,7 +91,7 @@ def run_interreflection_average(case: dict, st: dict, ctx: Context) -> CaseResul
     K = prep.spectral.K
     nmat = len(prep.scene.materials)
     tol = relative_tolerance(case)
-    rows, solver_info = [], []
+    rows = []
     for v in case["reference"]["values"]:
         rho = float(v.get("rho", v["label"].split("=")[-1]))
         ev = prep.evaluate(material_rho=np.full((nmat, K), rho), tol=st.get("tol"))
