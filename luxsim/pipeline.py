@@ -76,7 +76,13 @@ class _Clock:
 
 def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
             seed: int = 0, *, bands: int | None = None, progress: Progress | None = None,
-            make_default_grid: bool = True, **overrides) -> PreparedScene:
+            make_default_grid: bool = True, patch_edge_m: float | None = None, min_divisions: int | None = None,
+            rays_per_patch: int | None = None, gather_rays: int | None = None,
+            emitter_subdivision: int | None = None, shadow_samples: int | None = None,
+            direct_points_per_patch: int | None = None, solver: str | None = None, tolerance: float | None = None,
+            band_tolerance: float | None = None, adaptive_levels: int | None = None,
+            adaptive_threshold: float | None = None, form_factor_method: str | None = None,
+            hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.
@@ -87,7 +93,12 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     """
     report = progress or (lambda stage, frac: None)
     clock = _Clock()
-    q = get_quality(quality, **overrides)
+    q = get_quality(quality, patch_edge_m=patch_edge_m, min_divisions=min_divisions, rays_per_patch=rays_per_patch,
+                    gather_rays=gather_rays, emitter_subdivision=emitter_subdivision, shadow_samples=shadow_samples,
+                    direct_points_per_patch=direct_points_per_patch, solver=solver, tolerance=tolerance,
+                    band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
+                    adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
+                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
 
     report("read", 0.0)
     scene = load_scene(stage_or_path)
@@ -155,7 +166,13 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
           seed: int = 0, *, bands: int | None = None, progress: Progress | None = None,
-          make_default_grid: bool = True, **overrides) -> Results:
+          make_default_grid: bool = True, patch_edge_m: float | None = None, min_divisions: int | None = None,
+          rays_per_patch: int | None = None, gather_rays: int | None = None,
+          emitter_subdivision: int | None = None, shadow_samples: int | None = None,
+          direct_points_per_patch: int | None = None, solver: str | None = None, tolerance: float | None = None,
+          band_tolerance: float | None = None, adaptive_levels: int | None = None,
+          adaptive_threshold: float | None = None, form_factor_method: str | None = None,
+          hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None) -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -171,8 +188,11 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     progress : callable(stage: str, fraction: float), optional
     make_default_grid : bool
         When the scene has no grid, add the EN 12464-1 work-plane grid (and say so).
-    **overrides
-        Quality knobs to override (see :class:`luxsim.quality.Quality`).
+    patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
+    direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
+    form_factor_method, hemicube_resolution, sensor_shadow_rays : optional
+        Override the preset's knob of the same name (``None``: keep it); units and meaning in
+        :class:`luxsim.quality.Quality`.
 
     Returns
     -------
@@ -180,7 +200,12 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     """
     report = progress or (lambda stage, frac: None)
     prep = prepare(stage_or_path, quality, seed, bands=bands, progress=report,
-                   make_default_grid=make_default_grid, **overrides)
+                   make_default_grid=make_default_grid, patch_edge_m=patch_edge_m, min_divisions=min_divisions,
+                   rays_per_patch=rays_per_patch, gather_rays=gather_rays, emitter_subdivision=emitter_subdivision,
+                   shadow_samples=shadow_samples, direct_points_per_patch=direct_points_per_patch, solver=solver,
+                   tolerance=tolerance, band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
+                   adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
+                   hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral
     clock = _Clock()
     report("solve", 0.7)

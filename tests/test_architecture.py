@@ -157,3 +157,20 @@ def test_graph_sees_known_edges(edge):
     """The parser is not vacuous: edges that must exist are found."""
     a, b = edge
     assert b in GRAPH[a]
+
+
+def test_public_api_has_real_signatures():
+    """luxsim.solve / prepare / read_stage / PreparedScene.evaluate take named parameters (no
+    *args / **kwargs), and solve and prepare name every quality knob."""
+    import dataclasses
+    import inspect
+
+    import luxsim
+    from luxsim.quality import Quality
+    knobs = {f.name for f in dataclasses.fields(Quality)} - {"name"}
+    for fn in (luxsim.solve, luxsim.prepare, luxsim.read_stage, luxsim.PreparedScene.evaluate):
+        kinds = {p.kind for p in inspect.signature(fn).parameters.values()}
+        assert not kinds & {inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD}, fn
+    for fn in (luxsim.solve, luxsim.prepare):
+        assert knobs <= set(inspect.signature(fn).parameters), knobs - set(inspect.signature(fn).parameters)
+    assert luxsim.__version__ and set(luxsim.__all__) >= {"solve", "prepare", "PreparedScene", "read_stage"}
