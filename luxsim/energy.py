@@ -73,9 +73,14 @@ class EnergyBalance:
         limit = 4.0 * self.sigma + ENERGY_TOLERANCE
         if abs(self.residual) <= limit:
             return []
+        reached = self.emitted_lm - self.escaped_direct_lm
+        hint = ""
+        if reached > 0 and abs(self.direct_on_patches_lm / reached - 1) > ENERGY_TOLERANCE:
+            hint = ("; the patches' direct light is a mean over direct_points_per_patch points per patch: "
+                    "raise it (or the quality preset) to shrink this")
         return [f"energy balance: {self.residual:+.2%} of the emitted flux is unaccounted for "
                 f"(limit {limit:.2%}: 4 sigma + {ENERGY_TOLERANCE:.1%}); direct light on the patches "
-                f"{self.direct_on_patches_lm:.6g} lm, counted by rays {self.emitted_lm - self.escaped_direct_lm:.6g} lm"]
+                f"{self.direct_on_patches_lm:.6g} lm, counted by rays {reached:.6g} lm{hint}"]
 
 
 def direct_flux_by_rays(luminaires: list["Luminaire"], patches: "Patches", caster: RayCaster,

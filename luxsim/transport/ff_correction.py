@@ -43,6 +43,11 @@ class FormFactorCorrection:
         Largest |row sum - target| left after the scaling (its convergence).
     sweeps : int
         Scaling steps used (fixed-point sweeps + Newton steps).
+    rows_above_one : int
+        Rows of the estimate whose sum exceeded 1 (near-field quadrature rounding on finely
+        tessellated curved surfaces) and were scaled down to 1.
+    max_row_excess : float
+        Largest (row sum - 1) of those, before the correction.
     """
 
     reciprocity_defect: float
@@ -50,6 +55,8 @@ class FormFactorCorrection:
     closure_correction_mean: float
     row_sum_error: float
     sweeps: int
+    rows_above_one: int = 0
+    max_row_excess: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -142,7 +149,8 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
         closure_correction_max=float(change.max()) if len(change) else 0.0,
         closure_correction_mean=float(np.sum(A * change) / max(A.sum(), 1e-300)),
         row_sum_error=float(np.abs(after - np.asarray(row_sums)).max()) if len(after) else 0.0,
-        sweeps=int(sweeps))
+        sweeps=int(sweeps), rows_above_one=int(np.count_nonzero(before > 1.0 + 1e-12)),
+        max_row_excess=float(max(before.max() - 1.0, 0.0)) if len(before) else 0.0)
     return out, report
 
 

@@ -374,7 +374,10 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
         raw_rows = np.asarray(raw.sum(axis=1)).ravel()
     if closed is None:
         closed = escape < 1e-4
-    target = np.ones(N) if closed else raw_rows
+    # a row of F is a fraction of the patch's flux: never above 1.  Sampled rows are hit
+    # fractions (<= 1); only the analytic near-field quadrature, on finely tessellated curved
+    # surfaces, can push a row past 1 by its rounding -- the target clips it (and says so)
+    target = np.ones(N) if closed else np.minimum(raw_rows, 1.0)
     F, correction = correct_form_factors(raw, A, target)
     per_patch = analytic_points if method == "analytic" else samples
     return FormFactors(F, raw_rows, int(per_patch), int(n_rays), escape, method=method,
@@ -383,10 +386,13 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
 
 def _worse(a: FormFactorCorrection, b: FormFactorCorrection) -> FormFactorCorrection:
     """Field by field the larger of two corrections (sweeps summed)."""
-    return FormFactorCorrection(*(max(x, y) for x, y in zip(
-        (a.reciprocity_defect, a.closure_correction_max, a.closure_correction_mean, a.row_sum_error),
-        (b.reciprocity_defect, b.closure_correction_max, b.closure_correction_mean, b.row_sum_error))),
-        sweeps=a.sweeps + b.sweeps)
+    return FormFactorCorrection(
+        reciprocity_defect=max(a.reciprocity_defect, b.reciprocity_defect),
+        closure_correction_max=max(a.closure_correction_max, b.closure_correction_max),
+        closure_correction_mean=max(a.closure_correction_mean, b.closure_correction_mean),
+        row_sum_error=max(a.row_sum_error, b.row_sum_error), sweeps=a.sweeps + b.sweeps,
+        rows_above_one=max(a.rows_above_one, b.rows_above_one),
+        max_row_excess=max(a.max_row_excess, b.max_row_excess))
 
 
 def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays_per_patch: int,
