@@ -2,7 +2,7 @@
 
 Every sensor's ``ci95_lux`` is
 
-    ci95 = 1.96 * sqrt(sigma_gather^2 + sigma_FF^2 + sigma_shadow^2)
+    ci95 = 1.96 * sqrt(sigma_gather^2 + sigma_FF^2 + sigma_shadow^2) + mesh bound
 
 * **sampled** parts (Monte Carlo standard errors, combined in quadrature):
 
@@ -16,11 +16,16 @@ Every sensor's ``ci95_lux`` is
 * **exact** parts add nothing: unoccluded direct light from Lambertian area emitters (contour
   integrals) and point sources.
 
-* **not included** (known, reported elsewhere, or the subject of open work): the
-  discretisation (patch-size) error of the inter-reflected light; the far-field (5x opening)
+* **bounded** parts, added to 1.96 sigma: band averaging (the bands' worst inter-reflection
+  proxy error, :attr:`luxsim.spectral.BandSet.proxy_error`, times the inter-reflected
+  illuminance; 0 when one band is exact); the discretisation (patch-size) error of the
+  inter-reflected light, estimated by Richardson from a second solve on a mesh of twice the
+  patch edge (:func:`mesh_error_bound`; ``luxsim.solve(mesh_error=False)`` leaves it out and
+  the note says so).
+
+* **not included** (known, reported elsewhere, or the subject of open work): the far-field (5x opening)
   rule of photometric luminaires outside their near field; the solver residual (reported as
-  ``solver.error_bound``, at most the preset's tolerance, far below the sampled part); band
-  averaging (bounded by the preset's band tolerance, reported with the bands).
+  ``solver.error_bound``, at most the preset's tolerance, far below the sampled part).
 
 ``CI95_CONTENTS`` repeats this in one sentence for results.json and the command line; the
 README and docs/architecture.md link here instead of restating it.
@@ -30,17 +35,26 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CI95_CONTENTS", "Z95", "pooled_half_sigma", "combined_sigma"]
+__all__ = ["CI95_CONTENTS", "Z95", "pooled_half_sigma", "combined_sigma", "mesh_error_bound", "ci95_half_width",
+           "MESH_ORDER"]
 
 #: Two-sided 95 % quantile of the normal distribution.
 Z95 = 1.96
 
 CI95_CONTENTS = (
     "ci95_lux = 1.96 x sqrt(final-gather variance + form-factor variance (two independent half-ray "
-    "solves, relative error pooled per grid) + shadow-ray variance of the direct light); unoccluded "
-    "direct light from area emitters and point sources is exact; NOT included: patch-size "
-    "(discretisation) error, the far-field rule of photometric luminaires, solver residual "
-    "(see solver.error_bound) and band averaging (see spectral). Defined in luxsim/error_budget.py")
+    "solves, relative error pooled per grid) + shadow-ray variance of the direct light) + the estimated "
+    "patch-size (discretisation) error of the inter-reflected light (Richardson from a second solve "
+    "on a mesh of twice the patch edge, order 1); unoccluded direct light from area emitters and "
+    "point sources is exact; the band-averaging bound (spectral proxy error x inter-reflected) is "
+    "added; NOT included: the far-field rule of photometric luminaires and the solver residual "
+    "(see solver.error_bound). Defined in "
+    "luxsim/error_budget.py")
+
+CI95_WITHOUT_MESH = CI95_CONTENTS.replace(
+    " + the estimated patch-size (discretisation) error of the inter-reflected light (Richardson from "
+    "a second solve on a mesh of twice the patch edge, order 1)", "").replace(
+    "NOT included: ", "NOT included: the patch-size (discretisation) error (mesh_error=False), ")
 
 
 def pooled_half_sigma(Ea: np.ndarray, Eb: np.ndarray, E: np.ndarray, grid_sizes: list[int]) -> np.ndarray:
@@ -81,3 +95,42 @@ def combined_sigma(*sigmas_lux: np.ndarray | None) -> np.ndarray:
     """Quadrature sum of independent standard errors (``None`` entries skipped), lx."""
     parts = [np.asarray(s, dtype=np.float64) for s in sigmas_lux if s is not None]
     return np.sqrt(sum(p ** 2 for p in parts))
+
+
+#: Convergence order assumed for the patch-size error of the inter-reflected light, E(h) - E(0)
+#: ~ C h^p.  p = 1 (piecewise-constant radiosity) is the conservative choice: with p = 2 the
+#: estimate below would be 3x smaller.
+MESH_ORDER = 1
+
+
+def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: int = MESH_ORDER) -> np.ndarray:
+    """Discretisation (patch-size) error of the inter-reflected illuminance, by Richardson.
+
+    With E(h) = E + C h^p, two meshes of edge h and 2h give E(h) - E = (E(h) - E(2h)) / (2^p - 1).
+    The difference also carries both runs' Monte Carlo noise (the gather rays share their stream,
+    the form-factor rays do not); it is kept in the estimate, which makes it conservative -- on the
+    Cornell box, removing the noise part (1.96 sigma of the difference) lowered the coverage at
+    `high` from 85 % to 72 % (tests/test_uncertainty_coverage.py prints the table).
+
+    Parameters
+    ----------
+    E_fine_lux, E_coarse_lux : ndarray (S,)
+        Inter-reflected illuminance on the mesh used (edge h) and on one of edge 2h, lx.
+    order : int
+        Assumed convergence order p.
+
+    Returns
+    -------
+    ndarray (S,)
+        The bound, lx (>= 0).
+    """
+    return np.abs(np.asarray(E_fine_lux) - np.asarray(E_coarse_lux)) / (2.0 ** order - 1.0)
+
+
+def ci95_half_width(sigma_lux: np.ndarray, *bounds_lux: np.ndarray | None) -> np.ndarray:
+    """ci95 = 1.96 sigma (sampled parts) + the bounded parts (``None`` skipped), lx."""
+    out = Z95 * np.asarray(sigma_lux, dtype=np.float64)
+    for b in bounds_lux:
+        if b is not None:
+            out = out + b
+    return out

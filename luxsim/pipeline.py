@@ -32,7 +32,7 @@ import numpy as np
 
 from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
-from .error_budget import CI95_CONTENTS
+from .error_budget import CI95_CONTENTS, CI95_WITHOUT_MESH, mesh_error_bound
 from .gather import gather_hits
 from .grids import grids_to_solve
 from .mesh import adaptive_subdivision, mesh_scene, patch_edge_for
@@ -166,7 +166,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
           seed: int = 0, *, bands: int | None = None, progress: Progress | None = None,
-          make_default_grid: bool = True, patch_edge_m: float | None = None, min_divisions: int | None = None,
+          make_default_grid: bool = True, mesh_error: bool = True,
+          patch_edge_m: float | None = None, min_divisions: int | None = None,
           rays_per_patch: int | None = None, gather_rays: int | None = None,
           emitter_subdivision: int | None = None, shadow_samples: int | None = None,
           direct_points_per_patch: int | None = None, solver: str | None = None, tolerance: float | None = None,
@@ -188,6 +189,10 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     progress : callable(stage: str, fraction: float), optional
     make_default_grid : bool
         When the scene has no grid, add the EN 12464-1 work-plane grid (and say so).
+    mesh_error : bool
+        Estimate the patch-size error of the inter-reflected light by a second solve on a mesh
+        of twice the patch edge (Richardson, :func:`luxsim.error_budget.mesh_error_bound`) and
+        include it in ci95 (about 30 % more time; off: ci95 leaves it out, and says so).
     patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
     direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
     form_factor_method, hemicube_resolution, sensor_shadow_rays : optional
@@ -213,6 +218,14 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                        form_factor_error=True)
     sol = ev.solution
     clock.lap("solve")
+    if mesh_error and patches.n and scene.luminaires:
+        report("mesh error", 0.95)
+        coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
+                         patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1)
+        ev_coarse = coarse.evaluate(form_factor_error=True)
+        ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
+                                             ev_coarse.gather.illuminance_lux.sum(axis=1))
+        clock.lap("mesh_error")
 
     grids = grid_results(prep.grids, ev, setup, prep.near_field, [l.path for l in scene.luminaires])
     report("done", 1.0)
@@ -236,13 +249,17 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                 "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message},
         timings_s=timings | {"total": round(sum(timings.values()), 4)},
         warnings=warnings,
-        spectral={"bands": setup.K, "band_edges_nm": setup.bands.edges_nm.tolist(), "reason": setup.bands.reason},
+        spectral={"bands": setup.K, "band_edges_nm": setup.bands.edges_nm.tolist(), "reason": setup.bands.reason,
+                  "proxy_error": setup.bands.proxy_error},
         error={"residual_flux_fraction": sol.residual,
                "energy_balance_residual": balance.residual,
                "energy_balance": balance.to_dict(),
                "form_factor_correction": ff.correction.to_dict() if ff.correction else None,
                "form_factor_escape_fraction": ff.escape_fraction,
-               "ci95_note": CI95_CONTENTS},
+               "ci95_note": CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH,
+               "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative)",
+                              "coarse_patch_edge_m": 2.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
+               else None},
         luminaires=[{"path": l.path, "kind": l.kind, "flux_lm": l.flux_lm} for l in scene.luminaires],
         surfaces=surfaces,
         patch_table=patch_table,

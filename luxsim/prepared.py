@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import spectral
-from .error_budget import Z95, combined_sigma, pooled_half_sigma
+from .error_budget import ci95_half_width, combined_sigma, pooled_half_sigma
 from .gather import GatherResult, gather_from_hits
 from .mesh import Patches
 from .quality import Quality
@@ -149,7 +149,9 @@ class PreparedScene:
         d_sig = None
         if self.sensor_direct_stderr_lux is not None and n_lum:
             d_sig = np.sqrt(((self.sensor_direct_stderr_lux * scale[None]) ** 2).sum(axis=1))
-        return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig)
+        proxy = self.spectral.bands.proxy_error
+        band_bound = (proxy * gat.illuminance_lux.sum(axis=1)) if np.isfinite(proxy) and proxy > 0 else None
+        return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig, band_bound_lux=band_bound)
 
 
 @dataclass
@@ -168,6 +170,12 @@ class Evaluation:
         Standard error of the sensor illuminance due to form-factor sampling, lx (when asked).
     direct_sigma_lux : ndarray (S,) or None
         Shadow-ray standard error of the sensors' direct illuminance, lx.
+    mesh_bound_lux : ndarray (S,) or None
+        Estimated discretisation (patch-size) error of the inter-reflected part, lx
+        (:func:`luxsim.error_budget.mesh_error_bound`; set by :func:`luxsim.solve`).
+    band_bound_lux : ndarray (S,) or None
+        Bound of the band-averaging error of the inter-reflected part, lx: the bands' worst
+        inter-reflection proxy error times the inter-reflected illuminance.
     """
 
     solution: SolveResult
@@ -177,6 +185,8 @@ class Evaluation:
     gather: GatherResult
     form_factor_sigma_lux: np.ndarray | None = None
     direct_sigma_lux: np.ndarray | None = None
+    mesh_bound_lux: np.ndarray | None = None
+    band_bound_lux: np.ndarray | None = None
 
     @property
     def illuminance_lux(self) -> np.ndarray:
@@ -191,4 +201,4 @@ class Evaluation:
     @property
     def ci95_lux(self) -> np.ndarray:
         """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
-        return Z95 * self.sigma_lux
+        return ci95_half_width(self.sigma_lux, self.mesh_bound_lux, self.band_bound_lux)

@@ -279,6 +279,7 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
     Ed = Ed_lum.sum(axis=1)
     Ei = gat.illuminance_lux.sum(axis=1)
     ci95 = evaluation.ci95_lux
+    mesh = evaluation.mesh_bound_lux if evaluation.mesh_bound_lux is not None else np.zeros(len(ci95))
     XYZ = Ed_lum @ setup.luminaire_xyz_per_lux + gat.illuminance_lux @ setup.band_xyz_per_lux
     xy, cct = chromaticity(XYZ) if len(XYZ) else (np.zeros((0, 2)), np.zeros(0))
     out, start = [], 0
@@ -290,6 +291,7 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
             illuminance_lux=Ed[sl] + Ei[sl], direct_lux=Ed[sl], indirect_lux=Ei[sl],
             ci95_lux=ci95[sl], generated=g.generated,
             extra={"XYZ": XYZ[sl], "chromaticity_xy": xy[sl], "cct_K": cct[sl],
+                   "ci95_mesh_lux": mesh[sl],
                    "near_field_luminaires": [[luminaire_paths[j] for j in np.flatnonzero(r)]
                                              for r in near_field[sl]]}))
     return out

@@ -501,10 +501,15 @@ class BandSet:
         ``edges_index[-1] == 81``, strictly increasing.
     reason : str
         Why this K (for the run report).
+    proxy_error : float
+        Worst relative inter-reflection proxy error of these bands against K = 81
+        (:func:`interreflection_proxy_error`; 0 when one band is exact, NaN when not evaluated):
+        the bound on the band-averaging error of the inter-reflected light that ci95 carries.
     """
 
     edges_index: np.ndarray
     reason: str = ""
+    proxy_error: float = float("nan")
 
     def __post_init__(self) -> None:
         e = np.asarray(self.edges_index, dtype=np.int64).reshape(-1)
@@ -775,7 +780,7 @@ def choose_bands(reflectances: Sequence[np.ndarray], weighting: np.ndarray, tole
     R = _distinct_reflectances(reflectances)
     if R.shape[0] == 0 or np.all(R.max(axis=1) - R.min(axis=1) <= _FLAT_ATOL):
         return BandSet(np.array([0, N_SAMPLES]),
-                       reason="all reflectances spectrally flat: one band is exact")
+                       reason="all reflectances spectrally flat: one band is exact", proxy_error=0.0)
     w81 = _luminous_weights(W)
     candidates = [k for k in CANDIDATE_K if k <= kmax]
     if kmax not in candidates:
@@ -786,6 +791,7 @@ def choose_bands(reflectances: Sequence[np.ndarray], weighting: np.ndarray, tole
     for k in candidates:
         bands = make_bands(k, W)
         err = _proxy_error(R, w81, W, bands)
+        bands.proxy_error = err
         if err <= tol:
             bands.reason = (f"K={bands.K}: worst inter-reflection proxy error {err:.3g} <= "
                             f"tolerance {tol:g} (relative, vs K=81, over {n} distinct "
@@ -979,6 +985,7 @@ def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, r
             raise InputError("--bands", f"must be between 1 and {N_SAMPLES}, got {bands}")
         bs = make_bands(int(bands), W)
         bs.reason = f"K = {bs.K} set by the user (--bands)"
+        bs.proxy_error = interreflection_proxy_error(refl, W, bs) if refl else 0.0
     else:
         bs = choose_bands(refl, W, tolerance)
     rho = np.array([band_reflectance(r, W, bs) for r in refl]).reshape(len(refl), bs.K)

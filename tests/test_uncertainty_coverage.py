@@ -27,3 +27,34 @@ def test_ci95_covers_reference_in_at_least_90_percent_of_sensors():
     rate = covered / total
     print(f"95 % interval coverage over 10 seeds x 24 sensors: {rate:.1%} (median half-width {np.median(widths):.2%})")
     assert rate >= 0.90
+
+
+def cornell_coverage(preset: str, seeds) -> tuple[float, float, float]:
+    """Share of the 23 Cornell check points whose |luxsim - Mitsuba| <= sqrt(ci95^2 + (1.96
+    sigma_Mitsuba)^2), over ``seeds``; also the largest error and the median ci95 (relative)."""
+    import json
+    from importlib import resources
+    root = resources.files("luxsim_validation")
+    ref = json.loads(root.joinpath("cornell_box", "reference", "mitsuba_reference.json").read_text())
+    E_ref = np.array([p["E_lux"] for p in ref["points"]])
+    s_ref = np.array([p["stderr_lux"] for p in ref["points"]])
+    inside, errs, widths = [], [], []
+    for seed in seeds:
+        g = luxsim.solve(str(root.joinpath("scenes", "cornell_box.usda")), quality=preset, seed=seed
+                         ).grid("/World/Grids/CheckPoints")
+        d = np.abs(g.illuminance_lux - E_ref)
+        inside.append(d <= np.hypot(g.ci95_lux, 1.96 * s_ref))
+        errs.append(d / E_ref)
+        widths.append(g.ci95_lux / E_ref)
+    return float(np.mean(inside)), float(np.max(errs)), float(np.median(widths))
+
+
+def test_ci95_covers_the_cornell_mitsuba_points_at_draft_and_standard():
+    """Against an independent reference (Mitsuba 3, 2^22 samples per point): the interval must
+    hold the truth at >= 95 % of the points, mesh and band-averaging errors included.  The
+    `high` row comes from benchmarks/coverage.py (too slow here): 85 % (issue 9, open)."""
+    rows = {q: cornell_coverage(q, range(2)) for q in ("draft", "standard")}
+    print("\npreset    coverage  max error  median ci95")
+    for q, (cov, err, w) in rows.items():
+        print(f"{q:<9} {cov:8.1%}  {err:9.2%}  {w:11.2%}")
+    assert all(cov >= 0.95 for cov, _, _ in rows.values()), rows
