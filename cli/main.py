@@ -37,6 +37,18 @@ def _seed(text: str) -> int:
     return value
 
 
+def _relative(text: str) -> float:
+    """``0.002`` or ``0.2%`` -> 0.002."""
+    t = text.strip()
+    try:
+        value = float(t[:-1]) / 100.0 if t.endswith("%") else float(t)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and 0 < value < 1):
+        raise argparse.ArgumentTypeError(f"must be in (0, 1) (or 0 %% .. 100 %%), got {text!r}")
+    return value
+
+
 def _add_solve(sub) -> None:
     p = sub.add_parser("solve", help="solve a stage and report lux on its calculation grids")
     p.add_argument("scene", nargs="?", help="USD stage (.usda/.usdc/.usdz); default: the built-in office example")
@@ -51,6 +63,13 @@ def _add_solve(sub) -> None:
     p.add_argument("--tolerance", type=float, default=None, help="solver residual tolerance")
     p.add_argument("--form-factors", default=None, dest="form_factor_method",
                    help="monte-carlo (default) | hemicube | analytic")
+    p.add_argument("--target-error", type=_relative, default=None, dest="target_error",
+                   help="relative 95 %% half-width wanted at every sensor, e.g. 0.002 or 0.2%%: refine "
+                        "(rays, patch size, bands) until met")
+    p.add_argument("--max-time", type=float, default=None, dest="max_time_s",
+                   help="with --target-error: wall-time budget, s")
+    p.add_argument("--no-mesh-error", action="store_false", dest="mesh_error",
+                   help="skip the second (coarser) solve that puts the patch-size error into ci95")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--progress", action="store_true", help="print one progress line per stage even when not on a terminal")
 
@@ -78,7 +97,8 @@ def _cmd_solve(args) -> int:
         res = luxsim.solve(scene, quality=args.quality, seed=args.seed, bands=args.bands, progress=bar,
                            solver=args.solver, patch_edge_m=args.patch_edge_m,
                            rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
-                           tolerance=args.tolerance, form_factor_method=args.form_factor_method)
+                           tolerance=args.tolerance, form_factor_method=args.form_factor_method,
+                           mesh_error=args.mesh_error, target_error=args.target_error, max_time_s=args.max_time_s)
     except BaseException:
         bar.close(clear=True)
         raise
@@ -94,6 +114,16 @@ def _cmd_solve(args) -> int:
     print(f"solver: {sv['method']}, {sv['iterations']} iterations, residual {sv['residual']:.2e} "
           f"(tolerance {sv['tolerance']:.0e}, {'converged' if sv['converged'] else 'NOT converged'}){bound_txt}")
     _print_table(res)
+    if res.target is not None:
+        t = res.target
+        print(f"target error {t['target_error_rel']:.3%}: achieved {t['achieved_rel']:.3%} "
+              f"({'met' if t['met'] else 'NOT met'}; {t['stopped_because']}) in {t['total_time_s']:.1f} s, "
+              f"{len(t['steps'])} step(s):")
+        for k, st in enumerate(t["steps"]):
+            spent = ", ".join(f"{name} {sec:.1f} s" for name, sec in st["timings_s"].items() if name != "total")
+            refined = "; ".join(f"{knob} {v['from']:g} -> {v['to']:g}" for knob, v in st.get("refined", {}).items())
+            print(f"  {k + 1}. {st['patches']} patches, worst {st['worst_ci95_rel']:.3%} at {st['worst_sensor']}; "
+                  f"{spent}" + (f"; then {refined}" if refined else ""))
     eb = er["energy_balance"]
     print(f"energy balance residual (escape counted by rays): {eb['residual']:+.2e} +- {eb['sigma']:.1e}   "
           f"form-factor escape fraction: {er['form_factor_escape_fraction']:.2e}   time: {res.timings_s['total']:.1f} s")
@@ -111,9 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"luxsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_solve(sub)
-    from . import calibrate, validate
+    from . import calibrate, export, validate
     validate.add_parser(sub).set_defaults(run=validate.run)
     calibrate.add_parser(sub).set_defaults(run=calibrate.run)
+    export.add_parser(sub).set_defaults(run=export.run)
     return parser
 
 
@@ -123,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _cmd_solve(args)
-        if hasattr(args, "run"):  # validate, calibrate
+        if hasattr(args, "run"):  # validate, calibrate, export
             return args.run(args)
     except LuxsimError as err:
         print(f"luxsim: error: {err}", file=sys.stderr)

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
 
+import numpy as np
+
 from .errors import InputError
 
-__all__ = ["Quality", "PRESETS", "get_quality"]
+__all__ = ["Quality", "PRESETS", "get_quality", "refine_quality", "CI95_PARTS"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,3 +118,79 @@ def get_quality(name: str | Quality = "standard", **overrides) -> Quality:
         raise InputError("quality", f"unknown knob(s) {sorted(bad)}; known: {sorted(known - {'name'})}")
     ov = {k: v for k, v in overrides.items() if v is not None}
     return replace(q, **ov) if ov else q
+
+
+#: The parts of a sensor's ci95 (relative to its illuminance) and the knob each one is refined by.
+#: Sampled parts (combined in quadrature) shrink as 1/sqrt(rays); the mesh part as the patch edge
+#: (order 1, luxsim.error_budget.MESH_ORDER); the band part with the band tolerance.
+CI95_PARTS: dict[str, str] = {
+    "gather": "gather_rays",
+    "form_factor": "rays_per_patch",
+    "shadow": "sensor_shadow_rays",
+    "mesh": "patch_edge_m",
+    "band": "band_tolerance",
+}
+
+#: A refinement step multiplies a ray count by at most this (and divides the patch edge by at
+#: most its square root), so one step never costs more than ~16x the last.
+MAX_STEP = 16
+
+
+def _pow4_at_least(x: float) -> int:
+    """The smallest power of 4 >= x (>= 1): stratified patterns stay square."""
+    k = 1
+    while k < x:
+        k *= 4
+    return k
+
+
+def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, patch_edge_used_m: float
+                   ) -> tuple[Quality, dict[str, tuple[float, float]]]:
+    """The next settings for ``--target-error``: spend effort on the parts of the widest interval.
+
+    ci95 = sqrt(gather^2 + form_factor^2 + shadow^2) + mesh + band (all relative at the worst
+    sensor).  Every part that is at least a fifth of the whole is shrunk by k = target / ci95
+    (with a margin of 0.8): ray counts x (1 / k)^2 (rounded up to a power of 4, at most
+    ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance x k.
+
+    Parameters
+    ----------
+    q : Quality
+        The settings of the run just made.
+    parts_rel : dict
+        Keys of :data:`CI95_PARTS` -> that part's size at the worst sensor, relative.
+    target_rel : float
+        The target relative 95 % half-width.
+    patch_edge_used_m : float
+        The patch edge that run used, metres (may be below ``q.patch_edge_m`` for small scenes).
+
+    Returns
+    -------
+    Quality
+        The refined settings (``q`` itself when nothing is worth refining).
+    changes : dict
+        knob -> (old, new).
+    """
+    sampled = float(np.sqrt(sum(parts_rel.get(p, 0.0) ** 2 for p in ("gather", "form_factor", "shadow"))))
+    total = sampled + parts_rel.get("mesh", 0.0) + parts_rel.get("band", 0.0)
+    if total <= target_rel or total <= 0:
+        return q, {}
+    k = 0.8 * target_rel / total
+    changes: dict[str, tuple[float, float]] = {}
+    new: dict[str, float] = {}
+    for part, knob in CI95_PARTS.items():
+        if parts_rel.get(part, 0.0) < 0.2 * total:
+            continue
+        old = getattr(q, knob)
+        if part == "mesh":
+            value = patch_edge_used_m * max(k, 1.0 / np.sqrt(MAX_STEP))
+            new[knob] = value
+            new["min_divisions"] = 1  # the edge is now set explicitly
+        elif part == "band":
+            value = old * k
+            new[knob] = value
+        else:
+            value = int(old) * min(_pow4_at_least(1.0 / k ** 2), MAX_STEP)
+            new[knob] = value
+        changes[knob] = (float(old if part != "mesh" else patch_edge_used_m), float(value))
+    return (replace(q, **new) if new else q), changes

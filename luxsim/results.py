@@ -20,6 +20,7 @@ import numpy as np
 
 from .luminaires import luminaire_model
 from .render import write_luxmap
+from .error_budget import Z95
 from .spectral import chromaticity
 
 if TYPE_CHECKING:
@@ -28,7 +29,8 @@ if TYPE_CHECKING:
     from .scene import Scene
     from .spectral import SpectralSetup
 
-__all__ = ["GridResult", "Results", "grid_stats", "atomic_write_text", "surface_photometry", "grid_results"]
+__all__ = ["GridResult", "Results", "grid_stats", "atomic_write_text", "surface_photometry", "grid_results",
+           "worst_interval"]
 
 UNITS = {
     "length": "m",
@@ -136,6 +138,8 @@ class Results:
     """In-memory extras not written to JSON: ``patches`` (:class:`luxsim.mesh.Patches`),
     ``radiosity_lm_m2`` (N, K) reflected exitance, ``direct_lux`` (N, K), ``irradiance_lux``
     (N, K) total incident on each patch, ``rho`` (N, K)."""
+    target: dict | None = None
+    """With ``--target-error``: the target, what was achieved, why it stopped, every step."""
 
     def grid(self, path: str) -> GridResult:
         for g in self.grids:
@@ -159,6 +163,7 @@ class Results:
             "surfaces": self.surfaces,
             "timings_s": self.timings_s,
             "warnings": self.warnings,
+            **({"target": self.target} if self.target is not None else {}),
         })
 
     # ---------------------------------------------------------------- files
@@ -279,7 +284,12 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
     Ed = Ed_lum.sum(axis=1)
     Ei = gat.illuminance_lux.sum(axis=1)
     ci95 = evaluation.ci95_lux
-    mesh = evaluation.mesh_bound_lux if evaluation.mesh_bound_lux is not None else np.zeros(len(ci95))
+    zero = np.zeros(len(ci95))
+    parts = {"gather": Z95 * gat.stderr_total_lux,
+             "form_factor": Z95 * evaluation.form_factor_sigma_lux if evaluation.form_factor_sigma_lux is not None else zero,
+             "shadow": Z95 * evaluation.direct_sigma_lux if evaluation.direct_sigma_lux is not None else zero,
+             "mesh": evaluation.mesh_bound_lux if evaluation.mesh_bound_lux is not None else zero,
+             "band": evaluation.band_bound_lux if evaluation.band_bound_lux is not None else zero}
     XYZ = Ed_lum @ setup.luminaire_xyz_per_lux + gat.illuminance_lux @ setup.band_xyz_per_lux
     xy, cct = chromaticity(XYZ) if len(XYZ) else (np.zeros((0, 2)), np.zeros(0))
     out, start = [], 0
@@ -291,10 +301,44 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
             illuminance_lux=Ed[sl] + Ei[sl], direct_lux=Ed[sl], indirect_lux=Ei[sl],
             ci95_lux=ci95[sl], generated=g.generated,
             extra={"XYZ": XYZ[sl], "chromaticity_xy": xy[sl], "cct_K": cct[sl],
-                   "ci95_mesh_lux": mesh[sl],
+                   **{f"ci95_{name}_lux": v[sl] for name, v in parts.items()},
                    "near_field_luminaires": [[luminaire_paths[j] for j in np.flatnonzero(r)]
                                              for r in near_field[sl]]}))
     return out
+
+
+def worst_interval(grids: list[GridResult], floor_rel: float = 1e-6) -> tuple[float, dict[str, float], str]:
+    """The sensor with the widest relative 95 % interval, and the parts of its interval.
+
+    Parameters
+    ----------
+    grids : list of GridResult
+    floor_rel : float
+        Sensors below this fraction of their grid's largest illuminance are skipped (a relative
+        error of a sensor in full shadow means nothing).
+
+    Returns
+    -------
+    worst_rel : float
+        ci95 / E at that sensor (0 when no sensor qualifies).
+    parts_rel : dict
+        Each ``ci95_<part>_lux`` of that sensor divided by its E.
+    where : str
+        ``grid path [index]``.
+    """
+    best = (0.0, {}, "")
+    for g in grids:  # a few grids
+        E = g.illuminance_lux
+        if not len(E) or E.max() <= 0:
+            continue
+        ok = E > floor_rel * E.max()
+        rel = np.where(ok, g.ci95_lux / np.where(ok, E, 1.0), 0.0)
+        i = int(np.argmax(rel))
+        if rel[i] > best[0]:
+            parts = {k[len("ci95_"):-len("_lux")]: float(np.asarray(v)[i] / E[i])
+                     for k, v in g.extra.items() if k.startswith("ci95_") and k.endswith("_lux")}
+            best = (float(rel[i]), parts, f"{g.path} [{i}]")
+    return best
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
