@@ -1,0 +1,52 @@
+"""--target-error: luxsim refines until every sensor's 95 % interval meets the target."""
+
+import numpy as np
+import pytest
+
+import luxsim
+from luxsim.errors import InputError
+from luxsim.quality import PRESETS, refine_quality
+from scenes import box_surfaces, grid, rect_emitter, scene
+
+
+def _room():
+    pts = [[x, y, 0.8] for x in (0.6, 1.6, 2.6, 3.4) for y in (0.6, 1.5, 2.4)]
+    return scene(box_surfaces((4.0, 3.0, 2.8)), [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
+                 [grid(pts, [[0, 0, 1]] * len(pts))], rho=0.6)
+
+
+def test_target_is_met_at_every_sensor_and_the_truth_is_inside():
+    res = luxsim.solve(_room(), quality="draft", seed=3, target_error=0.01)
+    t = res.target
+    g = res.grids[0]
+    rel = g.ci95_lux / g.illuminance_lux
+    print(f"\ntarget 1 %: achieved {t['achieved_rel']:.3%} in {len(t['steps'])} steps, "
+          f"{[s['worst_ci95_rel'] for s in t['steps']]}, refined {[s.get('refined') for s in t['steps']]}")
+    assert t["met"] and len(t["steps"]) >= 2 and rel.max() <= 0.01 + 1e-12
+    assert t["steps"][0]["worst_ci95_rel"] > 0.01  # draft alone does not meet it: the loop did the work
+    ref = luxsim.solve(_room(), quality="high", seed=99, gather_rays=16384, sensor_shadow_rays=4096).grids[0]
+    inside = np.abs(g.illuminance_lux - ref.illuminance_lux) <= g.ci95_lux + ref.ci95_lux
+    assert inside.mean() >= 0.95, (g.illuminance_lux, ref.illuminance_lux)
+
+
+def test_time_budget_stops_and_says_so():
+    res = luxsim.solve(_room(), quality="draft", seed=3, target_error=1e-4, max_time_s=0.5)
+    assert not res.target["met"] and "max-time" in res.target["stopped_because"]
+    assert any("--target-error" in w for w in res.warnings)
+
+
+def test_refinement_policy_spends_on_the_widest_part():
+    q = PRESETS["draft"]
+    q2, ch = refine_quality(q, {"gather": 0.04, "form_factor": 0.001, "shadow": 0.0, "mesh": 0.0, "band": 0.0},
+                            0.01, 0.5)
+    assert set(ch) == {"gather_rays"} and q2.gather_rays == 16 * q.gather_rays  # (0.04 / 0.008)^2 = 25 -> cap 16
+    q3, ch = refine_quality(q, {"gather": 0.001, "mesh": 0.02}, 0.01, 0.5)
+    assert set(ch) == {"patch_edge_m"} and q3.patch_edge_m == pytest.approx(0.5 * 0.8 * 0.01 / 0.021)
+    q4, ch = refine_quality(q, {"gather": 0.004, "band": 0.004}, 0.01, 0.5)
+    assert q4 is q and ch == {}
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.5, float("nan"), -0.1])
+def test_bad_target_is_an_input_error(bad):
+    with pytest.raises(InputError):
+        luxsim.solve(_room(), quality="draft", target_error=bad)
