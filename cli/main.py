@@ -7,27 +7,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 
 from luxsim.errors import LuxsimError
 
+from .outdir import check_output_dir
 from .progress import StageProgress
-
-
-def _check_output_dir(out: str) -> None:
-    """Fail before the solve if ``out`` cannot become a writable folder (nothing is created)."""
-    from pathlib import Path
-
-    from luxsim.errors import InputError
-    p = Path(out).absolute()
-    if p.exists() and not p.is_dir():
-        raise InputError(out, "--out exists and is not a folder")
-    parent = p
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(out, f"--out cannot be created or written ({parent} is not a writable folder)")
 
 
 def _seed(text: str) -> int:
@@ -91,7 +76,7 @@ def _cmd_solve(args) -> int:
     from luxsim.examples import example_path
 
     scene = args.scene or str(example_path("office"))
-    _check_output_dir(args.out)
+    check_output_dir(args.out)
     bar = StageProgress(enabled=not args.quiet, log_stages=args.progress)
     try:
         res = luxsim.solve(scene, quality=args.quality, seed=args.seed, bands=args.bands, progress=bar,
@@ -141,9 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"luxsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_solve(sub)
-    from . import calibrate, validate
+    from . import calibrate, tradeoff, validate
     validate.add_parser(sub).set_defaults(run=validate.run)
     calibrate.add_parser(sub).set_defaults(run=calibrate.run)
+    tradeoff.add_parser(sub).set_defaults(run=tradeoff.run)
     return parser
 
 
@@ -153,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _cmd_solve(args)
-        if hasattr(args, "run"):  # validate, calibrate
+        if hasattr(args, "run"):  # validate, calibrate, tradeoff
             return args.run(args)
     except LuxsimError as err:
         print(f"luxsim: error: {err}", file=sys.stderr)
