@@ -51,7 +51,7 @@ def test_desk_1cm_above_floor_and_rounded_20k_triangle_desk_solve_physically():
     sc = scene(_merge(box_surfaces((4.0, 3.0, 2.8)), desk, slab),
                [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.8], [3.0, 2.4, 0.8]], [[0, 0, 1]] * 2)])
-    res = luxsim.solve(sc, quality="draft", seed=1, direct_points_per_patch=4)
+    res = luxsim.solve(sc, quality="draft", seed=1, direct_points_per_patch=4, mesh_error=False)
     ff = res.internals["form_factors"]
     A = res.internals["patches"].areas_m2
     F = ff.matrix
