@@ -40,22 +40,57 @@ def _pxr():
     return Usd, UsdGeom, UsdLux, UsdShade, Sdf, Gf
 
 
+def _composition_errors(stage, where: str) -> None:
+    """Raise for the first composition error USD met: a missing or unreadable sublayer,
+    reference or payload, a sublayer cycle, ... (luxsim's own check; USD itself only warns)."""
+    errors = list(stage.GetCompositionErrors()) if hasattr(stage, "GetCompositionErrors") else []
+    if errors:
+        first = errors[0]
+        site = str(getattr(first, "rootSite", "")).rsplit("<", 1)
+        prim = "<" + site[1] if len(site) == 2 else ""
+        more = f" (and {len(errors) - 1} more composition error(s))" if len(errors) > 1 else ""
+        raise InputError(f"{where} {prim}".strip(), f"composition error: {str(first).strip()}{more}")
+
+
+class _CapturedStderr:
+    """Capture what C++ code writes to file descriptor 2 (USD's own warnings) while open."""
+
+    def __enter__(self) -> "_CapturedStderr":
+        import tempfile
+        self._tmp = tempfile.TemporaryFile(mode="w+b")
+        self._saved = os.dup(2)
+        os.dup2(self._tmp.fileno(), 2)
+        self.text = ""
+        return self
+
+    def __exit__(self, *exc) -> None:
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._tmp.seek(0)
+        self.text = self._tmp.read().decode("utf-8", "replace")
+        self._tmp.close()
+
+
 def _open(path_or_stage):
     Usd, *_ = _pxr()
     if not isinstance(path_or_stage, (str, os.PathLike)):
-        return path_or_stage, str(path_or_stage.GetRootLayer().identifier)
+        where = str(path_or_stage.GetRootLayer().identifier)
+        _composition_errors(path_or_stage, where)
+        return path_or_stage, where
     path = os.fspath(path_or_stage)
     if not os.path.exists(path):
         raise InputError(path, "file not found")
     if os.path.isdir(path):
         raise InputError(path, "is a directory, not a USD file")
     try:
-        stage = Usd.Stage.Open(path)
+        with _CapturedStderr():  # USD's warnings: luxsim reports the composition errors itself
+            stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)  # payloads are loaded
     except Exception as exc:  # pxr raises Tf.ErrorException with a multi-line message
         first = str(exc).strip().splitlines()
         raise InputError(path, "not a readable USD file (" + (first[-1].strip() if first else "open failed") + ")") from None
     if stage is None:
         raise InputError(path, "not a readable USD file")
+    _composition_errors(stage, path)
     return stage, path
 
 
