@@ -53,6 +53,8 @@ def _add_solve(sub) -> None:
                         "(rays, patch size, bands) until met")
     p.add_argument("--max-time", type=float, default=None, dest="max_time_s",
                    help="with --target-error: wall-time budget, s")
+    p.add_argument("--purpose", default=None,
+                   help="UsdGeom purposes to light, comma-separated (default: default,render; proxy and guide skipped)")
     p.add_argument("--no-mesh-error", action="store_false", dest="mesh_error",
                    help="skip the second (coarser) solve that puts the patch-size error into ci95")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -77,6 +79,9 @@ def _cmd_solve(args) -> int:
 
     scene = args.scene or str(example_path("office"))
     check_output_dir(args.out)
+    if args.purpose is not None:
+        from luxsim.usd.read import read_stage
+        scene = read_stage(scene, purposes=tuple(t.strip() for t in args.purpose.split(",") if t.strip()))
     bar = StageProgress(enabled=not args.quiet, log_stages=args.progress)
     try:
         res = luxsim.solve(scene, quality=args.quality, seed=args.seed, bands=args.bands, progress=bar,

@@ -78,3 +78,20 @@ def test_payloads_are_loaded(tmp_path):
     stage = _write(tmp_path / "room.usda", ROOM + '    def "Desk" (payload = @desk.usda@</Desk>) {}\n}\n')
     scene = read_stage(stage)
     assert "/World/Desk" in scene.surfaces.prim_paths, scene.surfaces.prim_paths
+
+
+def test_proxy_and_guide_prims_are_not_lit_unless_asked(tmp_path):
+    """What a final render shows: a proxy twin beside its render twin is skipped by default."""
+    stage = _write(tmp_path / "room.usda", ROOM + '''    def Mesh "DeskProxy" {
+        uniform token purpose = "proxy"
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points = [(1, 1, 0.7), (2, 1, 0.7), (2, 2, 0.7), (1, 2, 0.7)]
+        custom float luxsim:reflectance = 0.5
+    }
+}
+''')
+    assert "/World/DeskProxy" not in read_stage(stage).surfaces.prim_paths
+    assert "/World/DeskProxy" in read_stage(stage, purposes=("default", "proxy")).surfaces.prim_paths
+    with pytest.raises(InputError, match="purpose"):
+        read_stage(stage, purposes=("preview",))

@@ -6,7 +6,8 @@ Conventions understood (documented in README "USD conventions" and ``schemas/usd
   is kept: results are reported in the stage's world axes, in metres).
 * Geometry: ``UsdGeom.Mesh`` (any polygons, concave ones ear-clipped, ``holeIndices`` faces
   dropped, ``orientation`` honoured, ``doubleSided``) and ``UsdGeom.Cube``; instance proxies and
-  ``PointInstancer`` instances; invisible prims and ``guide`` purpose skipped; other gprims skipped
+  ``PointInstancer`` instances; invisible prims and prims whose purpose is not read (default: ``proxy``
+  and ``guide``) skipped; other gprims skipped
   with a warning naming them.
 * Materials: ``luxsim:reflectance`` (grey) or ``luxsim:reflectance:wavelengths/values`` (spectral) on
   the prim or its bound material (prim wins), else ``UsdPreviewSurface`` ``inputs:diffuseColor``.
@@ -548,12 +549,20 @@ def _grid(prim, M: np.ndarray, builder: _Builder, up: np.ndarray):
 
 
 # ------------------------------------------------------------------------------------ traversal
-def read_stage(path_or_stage: "str | os.PathLike | object") -> Scene:
+#: What a final render shows (UsdGeom purposes): ``proxy`` and ``guide`` prims are not lit.
+RENDER_PURPOSES = ("default", "render")
+
+
+def read_stage(path_or_stage: "str | os.PathLike | object",
+               purposes: "tuple[str, ...] | list[str]" = RENDER_PURPOSES) -> Scene:
     """Read a USD stage into a Scene (SI units, stage world frame in metres).
 
     Parameters
     ----------
     path_or_stage : str, os.PathLike or pxr.Usd.Stage
+    purposes : sequence of str
+        UsdGeom purposes whose prims are read (default ``default`` and ``render``: what a final
+        render shows; a ``proxy`` twin would shade and reflect beside its render twin).
 
     Returns
     -------
@@ -566,6 +575,10 @@ def read_stage(path_or_stage: "str | os.PathLike | object") -> Scene:
         names the file or prim.
     """
     Usd, UsdGeom, UsdLux, UsdShade, Sdf, Gf = _pxr()
+    known = {"default", "render", "proxy", "guide"}
+    bad = [p for p in purposes if p not in known]
+    if bad or not purposes:
+        raise InputError("--purpose", f"unknown purpose(s) {bad or '(none)'}; choose from {sorted(known)}")
     stage, where = _open(path_or_stage)
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
     if not math.isfinite(mpu) or mpu <= 0:
@@ -581,7 +594,7 @@ def read_stage(path_or_stage: "str | os.PathLike | object") -> Scene:
             continue
         img = UsdGeom.Imageable(prim)
         if img:
-            if img.ComputeVisibility() == UsdGeom.Tokens.invisible or img.ComputePurpose() == UsdGeom.Tokens.guide:
+            if img.ComputeVisibility() == UsdGeom.Tokens.invisible or str(img.ComputePurpose()) not in purposes:
                 it.PruneChildren()
                 continue
         if prim.IsA(UsdGeom.PointInstancer):
