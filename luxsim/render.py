@@ -20,7 +20,8 @@ _ANCHORS = np.array([[0.05, 0.03, 0.25], [0.15, 0.30, 0.55], [0.13, 0.57, 0.55],
                      [0.47, 0.78, 0.35], [0.99, 0.91, 0.15]])
 
 
-def _colour(t: np.ndarray) -> np.ndarray:
+def false_colour(t: np.ndarray) -> np.ndarray:
+    """The lux-map colour ramp: t in [0, 1] (clipped) -> linear RGB in [0, 1], shape (..., 3)."""
     t = np.clip(np.nan_to_num(t), 0.0, 1.0) * (len(_ANCHORS) - 1)
     i = np.minimum(t.astype(int), len(_ANCHORS) - 2)
     f = (t - i)[..., None]
@@ -65,12 +66,12 @@ def luxmap_image(values_lux: np.ndarray, ix, iy, nx: int, ny: int, title: str, s
     E[ny - 1 - iy, ix] = values_lux  # row 0 at the top = largest v
     lo, hi = float(np.nanmin(E)), float(np.nanmax(E))
     span = hi - lo if hi > lo else 1.0
-    rgb = _colour((E - lo) / span)
+    rgb = false_colour((E - lo) / span)
     block = np.repeat(np.repeat(rgb, cell, 0), cell, 1)
     img[head:head + Hmap, :nx * cell] = block
     img[head:head + Hmap, np.arange(0, nx * cell, cell)] *= 0.8  # cell borders
     img[head + np.arange(0, Hmap, cell), :nx * cell] *= 0.8
-    ramp = _colour(np.linspace(0, 1, W - 40))
+    ramp = false_colour(np.linspace(0, 1, W - 40))
     img[head + Hmap + 12:head + Hmap + 30, 20:W - 20] = ramp[None]
     buf = oiio.ImageBuf(oiio.ImageSpec(W, img.shape[0], 3, oiio.FLOAT))
     buf.set_pixels(oiio.ROI(0, W, 0, img.shape[0], 0, 1, 0, 3), img.astype(np.float32))

@@ -20,6 +20,7 @@ import numpy as np
 
 from .luminaires import luminaire_model
 from .render import write_luxmap
+from .usd.bake import write_result_layer
 from .error_budget import Z95
 from .spectral import chromaticity
 
@@ -31,6 +32,9 @@ if TYPE_CHECKING:
 
 __all__ = ["GridResult", "Results", "grid_stats", "atomic_write_text", "surface_photometry", "grid_results",
            "worst_interval"]
+
+#: Scene files that get a result layer written back.
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 
 UNITS = {
     "length": "m",
@@ -192,8 +196,9 @@ class Results:
         return buf.getvalue()
 
     def write(self, out_dir: str | os.PathLike) -> dict[str, Path]:
-        """Write ``results.json``, ``sensors.csv``, ``patches.csv`` and a ``luxmap_<grid>.png`` per
-        regular grid, each atomically, into ``out_dir``."""
+        """Write ``results.json``, ``sensors.csv``, ``patches.csv``, a ``luxmap_<grid>.png`` per
+        regular grid and, when the scene was a USD file, ``luxsim_results.usda`` (a layer that
+        sublayers it, :mod:`luxsim.usd.bake`), each atomically, into ``out_dir``."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"results": out / "results.json", "sensors": out / "sensors.csv", "patches": out / "patches.csv"}
@@ -205,6 +210,9 @@ class Results:
             if len(g.points_m):
                 if write_luxmap(g, out / name):
                     paths[name] = out / name
+        src = Path(self.scene)
+        if src.suffix.lower() in USD_SUFFIXES and src.is_file() and "patches" in self.internals:
+            paths["usd_layer"] = write_result_layer(self, src, out / "luxsim_results.usda")
         return paths
 
 

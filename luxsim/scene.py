@@ -81,6 +81,10 @@ class Surfaces:
     two_sided : ndarray, shape (T,), bool
         Whether the triangle reflects from both sides (UsdGeom ``doubleSided``).  Radiosity is
         carried on the front side only; back-side hits of one-sided triangles absorb.
+    prim_vertex_start : ndarray, shape (n_prims + 1,), int64, or None
+        When known (the USD reader): prim k's source points, in their authored order, are
+        ``vertices_m[prim_vertex_start[k]:prim_vertex_start[k + 1]]`` (used to write per-vertex
+        results back onto the prim).
     """
 
     vertices_m: np.ndarray
@@ -89,6 +93,7 @@ class Surfaces:
     prim_index: np.ndarray
     prim_paths: list[str]
     two_sided: np.ndarray | None = None
+    prim_vertex_start: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.vertices_m = np.asarray(self.vertices_m, dtype=np.float64).reshape(-1, 3)

@@ -136,8 +136,9 @@ class _Builder:
     def surfaces(self) -> Surfaces:
         if not self.tris:
             return Surfaces.empty()
+        start = np.concatenate([[0], np.cumsum([len(v) for v in self.verts])]).astype(np.int64)
         return Surfaces(np.concatenate(self.verts), np.concatenate(self.tris), np.concatenate(self.mats),
-                        np.concatenate(self.prims), self.prim_paths, np.concatenate(self.two))
+                        np.concatenate(self.prims), self.prim_paths, np.concatenate(self.two), start)
 
 
 # ---------------------------------------------------------------------------------------- utils
