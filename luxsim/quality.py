@@ -101,13 +101,67 @@ PRESETS: dict[str, Quality] = {
 }
 
 
+#: Solver and form-factor method names a Quality may name (kept equal to the registries
+#: luxsim.radiosity.METHODS + "auto" and luxsim.transport.formfactors.FORM_FACTOR_METHODS by a
+#: test; this module sits below both and cannot import them).
+SOLVER_NAMES = ("auto", "krylov", "gauss-seidel", "jacobi", "progressive")
+FORM_FACTOR_METHOD_NAMES = ("monte-carlo", "hemicube", "analytic")
+
+#: knob -> (kind, lower bound, lower bound inclusive?, upper bound or None)
+_DOMAINS: dict[str, tuple[str, float, bool, float | None]] = {
+    "patch_edge_m": ("float", 0.0, False, None),
+    "min_divisions": ("int", 1, True, None),
+    "rays_per_patch": ("int", 1, True, None),
+    "gather_rays": ("int", 1, True, None),
+    "emitter_subdivision": ("int", 1, True, None),
+    "shadow_samples": ("int", 1, True, None),
+    "direct_points_per_patch": ("int", 1, True, None),
+    "tolerance": ("float", 0.0, False, 1.0),
+    "band_tolerance": ("float", 0.0, False, 1.0),
+    "adaptive_levels": ("int", 0, True, 8),
+    "adaptive_threshold": ("float", 0.0, False, None),
+    "hemicube_resolution": ("int", 2, True, 4096),
+    "sensor_shadow_rays": ("int", 1, True, None),
+}
+
+
+def _flag(knob: str) -> str:
+    """The command-line flag of a knob (``patch_edge_m`` -> ``--patch-edge``)."""
+    name = {"form_factor_method": "form-factors"}.get(knob, knob.removesuffix("_m").replace("_", "-"))
+    return f"--{name}"
+
+
+def _check_knob(knob: str, value) -> None:
+    if knob == "solver":
+        if value not in SOLVER_NAMES:
+            raise InputError(_flag(knob), f"unknown solver {value!r}; choose one of {', '.join(SOLVER_NAMES)}")
+        return
+    if knob == "form_factor_method":
+        if value not in FORM_FACTOR_METHOD_NAMES:
+            raise InputError(_flag(knob), f"unknown method {value!r}; choose one of {', '.join(FORM_FACTOR_METHOD_NAMES)}")
+        return
+    if knob not in _DOMAINS:
+        return
+    kind, lo, lo_incl, hi = _DOMAINS[knob]
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok and kind == "int":
+        ok = float(value).is_integer()
+    ok = ok and np.isfinite(float(value)) and (value >= lo if lo_incl else value > lo) and (hi is None or value <= hi)
+    if not ok:
+        want = (f"an integer >= {lo:g}" if kind == "int" else f"a number > {lo:g}") + (f" and <= {hi:g}" if hi else "")
+        raise InputError(_flag(knob), f"must be {want}, got {value!r}")
+
+
 def get_quality(name: str | Quality = "standard", **overrides) -> Quality:
     """Look up a preset by name and apply knob overrides (``None`` values are ignored).
+
+    Every override is checked against its domain (a ray count is an integer >= 1, a tolerance
+    lies in (0, 1], a patch edge is a finite length > 0, names are known ones).
 
     Raises
     ------
     InputError
-        Unknown preset or knob.
+        Unknown preset or knob, or a value outside its domain (naming the command-line flag).
     """
     q = name if isinstance(name, Quality) else PRESETS.get(str(name))
     if q is None:
@@ -117,6 +171,8 @@ def get_quality(name: str | Quality = "standard", **overrides) -> Quality:
     if bad:
         raise InputError("quality", f"unknown knob(s) {sorted(bad)}; known: {sorted(known - {'name'})}")
     ov = {k: v for k, v in overrides.items() if v is not None}
+    for knob, value in ov.items():
+        _check_knob(knob, value)
     return replace(q, **ov) if ov else q
 
 
