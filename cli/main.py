@@ -131,9 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"luxsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_solve(sub)
-    from . import calibrate, tradeoff, validate
+    from . import calibrate, export, tradeoff, validate
     validate.add_parser(sub).set_defaults(run=validate.run)
     calibrate.add_parser(sub).set_defaults(run=calibrate.run)
+    export.add_parser(sub).set_defaults(run=export.run)
     tradeoff.add_parser(sub).set_defaults(run=tradeoff.run)
     return parser
 
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _cmd_solve(args)
-        if hasattr(args, "run"):  # validate, calibrate, tradeoff
+        if hasattr(args, "run"):  # validate, calibrate, export, tradeoff
             return args.run(args)
     except LuxsimError as err:
         print(f"luxsim: error: {err}", file=sys.stderr)

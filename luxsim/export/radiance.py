@@ -28,31 +28,38 @@ Units.  Radiance radiance is in W sr^-1 m^-2 with its luminous efficacy of white
 in all three channels, and an ``rtrace -I`` irradiance ``(R, G, B)`` W/m^2 is
 ``179 (0.265 R + 0.670 G + 0.065 B)`` lx (:func:`illuminance_lux`).  Lengths stay in metres.
 
-Luminaires (classified as luxsim does, :func:`luxsim.luminaires.model_name`):
+Luminaires (classified as luxsim does, :func:`luxsim.luminaires.model_name`) are Radiance
+``illum`` surfaces: light sources for the direct calculation; a ray reaching one from behind
+passes to its alternate material -- ``void`` (invisible) for UsdLux lights, which are not
+geometry in luxsim, the mesh's own plastic for a mesh light.  A ray reaching a Radiance source on
+its emitting side is stopped and gets nothing (Radiance counts sources in the direct part only),
+so Radiance's emitters are opaque and black to inter-reflected light arriving there, where
+luxsim's UsdLux lights are transparent: the export warns, and :func:`opaque_luminaires` gives the
+luxsim scene the same black housings for a like-for-like comparison (in the office example the
+five panels, 1.5 m^2 under the ceiling, take 1.3 % off the workplane illuminance that way).
 
-* **Lambertian area emitters** (rect, disk, cylinder and mesh lights): ``light`` polygons of
-  radiance ``L / 179`` with ``L = Phi / (pi A)``, ``A`` the emitting area (x 2 when two-sided).
-  A rect light is written as its quadrilateral, a disk as its polygon (luxsim's equal-area
-  64-gon), others as their triangles; a mesh light's triangles (which are in ``geometry.rad``)
-  get the light material instead of a plastic.  Two-sided emitters get a reversed twin
-  :data:`TWIN_OFFSET_M` behind each polygon (Radiance's light polygons emit forwards only).
-* **Isotropic points and spheres**: a ``light`` sphere (radius ``radius_m``, or
-  :data:`POINT_RADIUS_M` for a true point) of radiance ``Phi / (4 pi^2 r^2) / 179``: its
-  intensity ``L pi r^2`` is ``Phi / (4 pi)`` in every direction.
+* **Lambertian area emitters** (rect, disk, cylinder and mesh lights): polygons of radiance
+  ``L / 179`` with ``L = Phi / (pi A)``, ``A`` the emitting area (x 2 when two-sided).  A rect
+  light is written as its quadrilateral, a disk as its polygon (luxsim's equal-area 64-gon),
+  others as their triangles; a mesh light's triangles (in ``geometry.rad``) get the illum
+  instead of their plastic.  Two-sided emitters get a reversed twin :data:`TWIN_OFFSET_M`
+  behind each polygon (Radiance's sources emit forwards only).
+* **Isotropic points and spheres**: a sphere (radius ``radius_m``, or :data:`POINT_RADIUS_M`
+  for a true point) of radiance ``Phi / (4 pi^2 r^2) / 179``: its intensity ``L pi r^2`` is
+  ``Phi / (4 pi)`` in every direction.
 * **Photometric luminaires** (IES / EULUMDAT webs): a ``brightdata`` of the web's own candela
   table (no ``ies2rad``: luxsim's webs also come from EULUMDAT and types A/B, and the frame must
-  be luxsim's -- nadir local -Z, C = 0 along local +X).  Type C webs are written on their native
-  (C, gamma) nodes, so Radiance's linear interpolation is luxsim's bilinear interpolant; other
-  webs are sampled on a 1 deg (C) x 0.5 deg (gamma) grid.  When the luminaire has a flat
-  luminous opening facing local -Z and the web sends nothing above gamma = 90 deg, the opening
-  is written as ``light`` polygons whose radiance is ``I(C, gamma) / (A cos gamma)`` (Radiance
-  samples the opening, as luxsim subdivides it in the near field); otherwise as a light sphere
-  at the luminaire origin (far field only, like a point) of radiance ``I / (pi r^2)``.
+  be luxsim's -- nadir local -Z, C = 0 along local +X -- whatever the luminaire's rotation).
+  Type C webs are written on their native (C, gamma) nodes, so Radiance's linear interpolation
+  is luxsim's bilinear interpolant; other webs are sampled on a 1 deg (C) x 0.5 deg (gamma)
+  grid.  When the luminaire has a flat luminous opening facing local -Z and the web sends
+  nothing above gamma = 90 deg, the opening is written as polygons of radiance
+  ``I(C, gamma) / (A cos gamma) / 179`` (Radiance samples the opening, as luxsim subdivides it
+  in the near field); otherwise as a sphere at the luminaire origin (far field only, like a
+  point) of radiance ``I / (pi r^2) / 179``.
 
 Not exported (said in ``manifest.json`` ``warnings``): spectra -- every light is white and every
-material grey, so a scene whose luxsim solve needs several spectral bands differs; luxsim's
-luminaires are not geometry while Radiance's light surfaces block and absorb light arriving at
-their back; a mesh light does not reflect in Radiance.
+material grey, so a scene whose luxsim solve needs several spectral bands differs.
 """
 
 from __future__ import annotations
@@ -62,6 +69,7 @@ import io
 import json
 import os
 import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,22 +77,25 @@ import numpy as np
 
 from ..errors import InputError
 from ..grids import grids_to_solve
-from ..luminaires import luminaire_model, model_name
+from ..luminaires import model_name
+from ..mesh import find_parallelograms
 from ..results import atomic_write_text
 from ..sampling import triangle_areas, triangle_normals
-from ..scene import Luminaire, Scene
+from ..scene import Luminaire, Material, Scene
 
 __all__ = [
     "RADIANCE_EFFICACY_LM_PER_W",
     "RGB_LUMINANCE_WEIGHTS",
     "POINT_RADIUS_M",
     "TWIN_OFFSET_M",
+    "HOUSING_OFFSET_M",
     "DIRECT_OPTIONS",
     "DEFAULT_RTRACE_OPTIONS",
     "RadianceExport",
     "radiance_value",
     "illuminance_lux",
     "export_radiance",
+    "opaque_luminaires",
     "radiance_environment",
     "run_radiance",
 ]
@@ -97,6 +108,8 @@ RGB_LUMINANCE_WEIGHTS = (0.265, 0.670, 0.065)
 POINT_RADIUS_M = 0.005
 #: Distance behind a two-sided emitter's polygon of its reversed twin, metres.
 TWIN_OFFSET_M = 1e-4
+#: Distance behind an emitter of the black housing :func:`opaque_luminaires` adds, metres.
+HOUSING_OFFSET_M = 1e-3
 #: rtrace direct-light options used by every export: no jitter, sources subdivided to 1/50 of
 #: their distance, every source tested (no threshold), no virtual sources.
 DIRECT_OPTIONS = "-dj 0 -ds 0.02 -dt 0 -dc 1 -dr 0"
@@ -135,11 +148,11 @@ _RUN_SH = """\
 #   RTRACE_OPTS   rtrace options (default below), e.g. "-ab 0 {direct}" for direct light only
 #   RTRACE_PROCS  rtrace processes (default 1)
 # Radiance: oconv/rtrace/rcalc on PATH, else the binaries inside the pyradiance package
-# (pip install -e '.[bench]'), found with ${{PYTHON:-python3}}.
+# (pip install -e '.[bench]'), found with $PYTHON (default: the Python that wrote this file).
 set -e
 cd "$(dirname "$0")"
 if ! command -v rtrace >/dev/null 2>&1; then
-    PR=$("${{PYTHON:-python3}}" -c 'import os, pyradiance; print(os.path.dirname(pyradiance.__file__))' 2>/dev/null) || {{
+    PR=$("${{PYTHON:-{python}}}" -c 'import os, pyradiance; print(os.path.dirname(pyradiance.__file__))' 2>/dev/null) || {{
         echo "run.sh: rtrace not found: install Radiance or pyradiance (pip install pyradiance)" >&2; exit 2; }}
     PATH="$PR/bin:$PATH"
     RAYPATH=".:$PR/lib${{RAYPATH:+:$RAYPATH}}"
@@ -166,10 +179,11 @@ class RadianceExport:
         Written files by role (``materials``, ``luminaires``, ``geometry``, ``cal``, ``sensors``,
         ``run``, ``manifest``, ``web0``...).
     n_polygons : int
-        Polygons in ``geometry.rad``: one per triangle of ``Scene.surfaces``.
+        Polygons in ``geometry.rad``: one per triangle of ``Scene.surfaces`` (a mesh light's
+        triangle pairs that form a parallelogram count once).
     n_light_polygons, n_light_spheres : int
-        Light polygons (without mesh-light triangles, which are in ``n_polygons``) and light
-        spheres in ``luminaires.rad``.
+        Emitting polygons (a disk's ``ring`` counts as one; mesh lights' own are in
+        ``n_polygons``) and spheres in ``luminaires.rad``.
     n_webs : int
         Distinct photometric tables written (``web<k>.dat``).
     grids : list of (str, int)
@@ -272,19 +286,32 @@ def _twins(corners: np.ndarray) -> np.ndarray:
     return c[:, ::-1] - TWIN_OFFSET_M * n[:, None]
 
 
-def _emitter_polygons(lum: Luminaire) -> np.ndarray:
-    """The emitting surface of an area luminaire (or a luminous opening) as polygons (P, K, 3).
+def _parallelograms(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Emitting triangles (T, 3, 3) as parallelograms (Q, 4, 3) where pairs form one, and the
+    triangles left (R, 3, 3).
 
-    A rect light's two triangles become its quadrilateral and a disk light's triangle fan its
-    outline polygon (fewer Radiance sources, same surface); anything else stays triangles.
+    Radiance samples a four-vertex source as the parallelogram of its first, second and fourth
+    vertices -- exact for a parallelogram -- and any other polygon through a square of the same
+    area, whose samples outside the polygon are lost (a 64-gon disk: -6 %, a triangle pair as two
+    triangles: +1.3 %, measured).
     """
+    zero = np.zeros(len(corners), np.int64)
+    quads, _, used = find_parallelograms(corners, zero, zero)
+    return quads, corners[~used]
+
+
+def _disk(lum: Luminaire) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(centre, front normal, radius) of a disk light's triangle fan (same area), else None."""
     t = lum.triangles_m
-    if len(t) == 2 and np.allclose(t[1, 0], t[0, 0]) and np.allclose(t[1, 1], t[0, 2]):
-        return np.concatenate([t[0], t[1, 2:]])[None]
     if (lum.kind == "disk" and len(t) >= 3 and np.allclose(t[:, 0], t[0, 0])
             and np.allclose(t[:, 2], np.roll(t[:, 1], -1, axis=0))):
-        return t[:, 1][None]
-    return t
+        n = triangle_normals(t[:1])[0]
+        return t[0, 0], n, float(np.sqrt(triangle_areas(t).sum() / np.pi))
+    return None
+
+
+def _ring(modifier: str, name: str, centre: np.ndarray, normal: np.ndarray, radius: float) -> str:
+    return f"{modifier} ring {name}\n0\n0\n8 {_fmt(centre)} {_fmt(normal)} 0 {radius:.12g}\n"
 
 
 def _web_table(dist, where: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
@@ -345,8 +372,10 @@ def _fmt(values: np.ndarray) -> str:
     return " ".join(f"{v:.12g}" for v in np.asarray(values, dtype=np.float64).ravel())
 
 
-def _light(mod: str, value: float, modifier: str = "void") -> str:
-    return f"{modifier} light {mod}\n0\n0\n3 {value:.12g} {value:.12g} {value:.12g}\n"
+def _light(mod: str, value: float, modifier: str = "void", alternate: str = "void") -> str:
+    """An ``illum`` light material: a source for the direct calculation, ``alternate`` (``void``:
+    invisible) for every other ray, so the luminaire neither blocks nor absorbs light, as in luxsim."""
+    return f"{modifier} illum {mod}\n1 {alternate}\n0\n3 {value:.12g} {value:.12g} {value:.12g}\n"
 
 
 def _sphere(modifier: str, name: str, centre: np.ndarray, radius: float) -> str:
@@ -369,21 +398,47 @@ class _Writer:
         self.text.append(_polygons(mod, name, c))
         self.n_light_polygons += len(c)
 
-    def area(self, j: int, lum: Luminaire) -> None:
+    def emitter(self, mod: str, lum: Luminaire, two_sided: bool) -> None:
+        """The emitting surface: a disk's ``ring``, else parallelograms and triangles."""
+        disk = _disk(lum)
+        if disk is not None:
+            c, n, r = disk
+            self.text.append(_ring(mod, f"{mod}_disk", c, n, r))
+            if two_sided:
+                self.text.append(_ring(mod, f"{mod}_back", c - TWIN_OFFSET_M * n, -n, r))
+            self.n_light_polygons += 2 if two_sided else 1
+            return
+        quads, tris = self.parallelograms(lum)
+        self.polygons(mod, f"{mod}_q", quads, two_sided)
+        self.polygons(mod, f"{mod}_t", tris, two_sided)
+
+    def parallelograms(self, lum: Luminaire) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_parallelograms` of an emitter, with a warning for the triangles left."""
+        quads, tris = _parallelograms(lum.triangles_m)
+        if len(tris):
+            self.warnings.append(f"{lum.path}: {len(tris)} emitting triangle(s) are not parallelograms; Radiance "
+                                 "samples them through squares of equal area (errors of a few %)")
+        return quads, tris
+
+    def area(self, j: int, lum: Luminaire, alternate: str = "void") -> None:
+        """A Lambertian emitter; ``alternate`` is a mesh light's own reflecting material."""
         mod = f"lux_lum{j}"
-        L = luminaire_model(lum).luminance_cd_m2
-        if lum.flux_lm > 0 and lum.emitting_area_m2 <= 0:
+        area = lum.emitting_area_m2
+        if lum.flux_lm > 0 and area <= 0:
             raise InputError(lum.path, "the emitting triangles have zero area: no luminance to export")
+        L = lum.flux_lm / (np.pi * area) if area > 0 else 0.0  # luxsim's AreaModel.luminance_cd_m2
         v = radiance_value(L)
         self.text.append(f"\n# {lum.path}: Lambertian {lum.kind}, {lum.flux_lm:.6g} lm, A = "
-                         f"{lum.emitting_area_m2:.6g} m^2, L = Phi/(pi A) = {L:.6g} cd/m^2\n" + _light(mod, v))
+                         f"{lum.emitting_area_m2:.6g} m^2, L = Phi/(pi A) = {L:.6g} cd/m^2\n" + _light(mod, v, alternate=alternate))
         if lum.kind == "mesh":  # its front triangles are in geometry.rad with this modifier
+            quads, tris = self.parallelograms(lum)
             if lum.two_sided:
-                self.polygons(mod, f"{mod}_back", _twins(lum.triangles_m), False)
-            rep = "light material on the mesh's own triangles (geometry.rad)"
+                self.polygons(mod, f"{mod}_backq", _twins(quads), False)
+                self.polygons(mod, f"{mod}_backt", _twins(tris), False)
+            rep = f"illum on the mesh's own triangles (geometry.rad), reflecting as {alternate}"
         else:
-            self.polygons(mod, f"{mod}_", _emitter_polygons(lum), lum.two_sided)
-            rep = "light polygons"
+            self.emitter(mod, lum, lum.two_sided)
+            rep = "illum polygons"
         self.records.append({"path": lum.path, "model": "area", "radiance": rep, "flux_lm": lum.flux_lm,
                              "luminance_cd_m2": L, "radiance_w_sr_m2": v})
 
@@ -396,7 +451,7 @@ class _Writer:
                          f"light sphere r = {r:.6g} m, L = I/(pi r^2) = {L:.6g} cd/m^2\n"
                          + _light(mod, v) + _sphere(mod, f"{mod}_sphere", lum.position_m, r))
         self.n_light_spheres += 1
-        self.records.append({"path": lum.path, "model": "point", "radiance": f"light sphere r = {r:g} m",
+        self.records.append({"path": lum.path, "model": "point", "radiance": f"illum sphere r = {r:g} m",
                              "flux_lm": lum.flux_lm, "luminance_cd_m2": L, "radiance_w_sr_m2": v})
 
     def photometric(self, j: int, lum: Luminaire) -> None:
@@ -408,23 +463,20 @@ class _Writer:
         data = self.webs[digest][0]
         dflux = float(dist.flux_lm)
         scale = lum.flux_lm / dflux if dflux > 0 else 0.0
-        up = cd[gamma > 90.0 + 1e-9]
-        downward = up.size == 0 or up.max() <= _UPWARD_REL_TOL * max(cd.max(), 1e-300)
         tris = lum.triangles_m
-        flat = (len(tris) > 0 and downward
-                and bool(np.all(triangle_normals(tris) @ -lum.frame[:, 2] >= 1.0 - _FLAT_COS_TOL)))
+        flat = _as_opening(lum, gamma, cd)
         mod, dmod = f"lux_lum{j}", f"lux_web{j}"
         coords = "lux_gamma" if c is None else "lux_gamma lux_c"
         if flat:
             area = float(triangle_areas(tris).sum())
             mult = scale / (RADIANCE_EFFICACY_LM_PER_W * area)
-            func, rep = "lux_flat", "light polygons of the luminous opening with the web (brightdata)"
+            func, rep = "lux_flat", "illum polygons of the luminous opening with the web (brightdata)"
         else:
             r = lum.radius_m if lum.radius_m > 0 else POINT_RADIUS_M
             mult = scale / (RADIANCE_EFFICACY_LM_PER_W * np.pi * r * r)
-            func, rep = "lux_sphere", f"light sphere r = {r:g} m with the web (brightdata), far field only"
+            func, rep = "lux_sphere", f"illum sphere r = {r:g} m with the web (brightdata), far field only"
             if len(tris):
-                self.warnings.append(f"{lum.path}: exported as a point-like light sphere (its web sends light "
+                self.warnings.append(f"{lum.path}: exported as a point-like illum sphere (its web sends light "
                                      "above gamma = 90 deg or its opening is not flat): no near field in Radiance")
         n_str = 3 + (1 if c is None else 2)
         self.text.append(f"\n# {lum.path}: photometric {lum.kind}, {lum.flux_lm:.6g} lm = {scale:.9g} x "
@@ -432,7 +484,7 @@ class _Writer:
                          f"void brightdata {dmod}\n{n_str} {func} {data} luxsim.cal {coords}\n0\n"
                          f"10 {mult:.12g} {_frame_args(lum)}\n" + _light(mod, 1.0, dmod))
         if flat:
-            self.polygons(mod, f"{mod}_", _emitter_polygons(lum), False)
+            self.emitter(mod, lum, False)
         else:
             self.text.append(_sphere(mod, f"{mod}_sphere", lum.position_m, r))
             self.n_light_spheres += 1
@@ -456,8 +508,11 @@ def _materials(scene: Scene, sides_used: set[tuple[int, bool]]) -> tuple[str, li
     return "".join(out), warnings
 
 
-def _geometry(scene: Scene, light_of_prim: dict[int, str]) -> tuple[str, set[tuple[int, bool]]]:
-    """geometry.rad: one polygon per triangle, grouped by (prim, material, sidedness)."""
+def _geometry(scene: Scene, light_of_prim: dict[int, str]) -> tuple[str, set[tuple[int, bool]], int]:
+    """geometry.rad: one polygon per triangle, grouped by (prim, material, sidedness), except that
+    a mesh light's triangle pairs forming parallelograms are one polygon (see
+    :func:`_parallelograms`); returns the text, the (material, two-sided) pairs used and the
+    number of polygons."""
     s = scene.surfaces
     corners = s.corners()
     n_mat = max(len(scene.materials), 1)
@@ -465,7 +520,7 @@ def _geometry(scene: Scene, light_of_prim: dict[int, str]) -> tuple[str, set[tup
     groups, inverse = np.unique(key, return_inverse=True)
     order = np.argsort(inverse, kind="stable")
     bounds = np.searchsorted(inverse[order], np.arange(len(groups) + 1))
-    out, used = ["# geometry written by luxsim export radiance: one polygon per luxsim triangle\n"], set()
+    out, used, count = ["# geometry written by luxsim export radiance: one polygon per luxsim triangle\n"], set(), 0
     for g, kk in enumerate(groups):  # one block per (prim, material, sides) group, not per triangle
         idx = order[bounds[g]:bounds[g + 1]]
         prim, rest = divmod(int(kk), 2 * n_mat)
@@ -478,8 +533,78 @@ def _geometry(scene: Scene, light_of_prim: dict[int, str]) -> tuple[str, set[tup
             used.add((mat, bool(two)))
         out.append(f"\n# {s.prim_paths[prim]}: {len(idx)} triangles, {scene.materials[mat].name}"
                    f"{'' if two else ', one-sided'}\n")
-        out.append(_polygons(mod, "t", corners[idx], idx))
-    return "".join(out), used
+        if prim in light_of_prim:
+            quads, tris = _parallelograms(corners[idx])
+            out.append(_polygons(mod, f"{mod}_q", quads) + _polygons(mod, f"{mod}_t", tris))
+            count += len(quads) + len(tris)
+        else:
+            out.append(_polygons(mod, "t", corners[idx], idx))
+            count += len(idx)
+    return "".join(out), used, count
+
+
+def _as_opening(lum: Luminaire, gamma_deg: np.ndarray, cd: np.ndarray) -> bool:
+    """Whether a photometric luminaire is written as its luminous opening: it has one, flat and
+    facing local -Z, and its web (``cd`` on ``gamma_deg`` rows) sends nothing above 90 deg."""
+    up = cd[gamma_deg > 90.0 + 1e-9]
+    downward = up.size == 0 or up.max() <= _UPWARD_REL_TOL * max(cd.max(), 1e-300)
+    tris = lum.triangles_m
+    return (len(tris) > 0 and downward
+            and bool(np.all(triangle_normals(tris) @ -lum.frame[:, 2] >= 1.0 - _FLAT_COS_TOL)))
+
+
+def _housed(lum: Luminaire) -> bool:
+    """Whether Radiance gets this luminaire as polygons (an opaque, black-fronted surface)."""
+    name = model_name(lum)
+    if lum.kind == "mesh" or not len(lum.triangles_m) or name == "point":
+        return False
+    if name == "area":
+        return True
+    gamma, _, cd = _web_table(lum.distribution, lum.path)
+    return _as_opening(lum, gamma, cd)
+
+
+def opaque_luminaires(scene: Scene, offset_m: float = HOUSING_OFFSET_M) -> Scene:
+    """The scene as Radiance sees its luminaires: each emitting polygon backed by a black housing.
+
+    Radiance's light sources are opaque and black to light arriving at their emitting side (an
+    ``illum`` hit there by an inter-reflected ray returns nothing), whereas luxsim's UsdLux lights
+    are not geometry.  For a like-for-like comparison this adds, ``offset_m`` behind every
+    emitter that :func:`export_radiance` writes as polygons (rect, disk and cylinder lights and
+    flat photometric openings), a one-sided black (reflectance 0) copy of its triangles facing
+    the same way: it absorbs what Radiance's source absorbs and does not shadow the emitter.
+    Light spheres (points: :data:`POINT_RADIUS_M`) and mesh lights are left as they are.
+
+    Parameters
+    ----------
+    scene : Scene
+        Not modified.
+    offset_m : float
+        Distance of each housing behind its emitter, metres.
+
+    Returns
+    -------
+    Scene
+        A copy with one extra prim ``<luminaire path>/housing`` per housed luminaire and one
+        extra material ``/luxsim/export/black``.
+    """
+    import dataclasses
+    housed = [lum for lum in scene.luminaires if _housed(lum)]
+    if not housed:
+        return scene
+    s = scene.surfaces
+    tris = np.concatenate([lum.triangles_m - offset_m * triangle_normals(lum.triangles_m)[:, None] for lum in housed])
+    counts = [len(lum.triangles_m) for lum in housed]
+    n0, p0 = len(s.vertices_m), len(s.prim_paths)
+    surfaces = type(s)(
+        np.concatenate([s.vertices_m, tris.reshape(-1, 3)]),
+        np.concatenate([s.triangles, n0 + np.arange(3 * len(tris)).reshape(-1, 3)]),
+        np.concatenate([s.material_index, np.full(len(tris), len(scene.materials))]),
+        np.concatenate([s.prim_index, p0 + np.repeat(np.arange(len(housed)), counts)]),
+        s.prim_paths + [f"{lum.path}/housing" for lum in housed],
+        np.concatenate([s.two_sided, np.zeros(len(tris), bool)]))
+    return dataclasses.replace(scene, surfaces=surfaces,
+                               materials=scene.materials + [Material("/luxsim/export/black", 0.0)])
 
 
 def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
@@ -518,24 +643,37 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
     w = _Writer()
     prim_of = {p: i for i, p in enumerate(scene.surfaces.prim_paths)}
     light_of_prim: dict[int, str] = {}
+    mesh_materials: set[tuple[int, bool]] = set()
     for j, lum in enumerate(scene.luminaires):  # luminaires are few
         name = model_name(lum)
         if name == "area":
             if lum.kind == "mesh":
                 if lum.path not in prim_of:
                     raise InputError(lum.path, "mesh light whose triangles are not in the scene's surfaces")
-                light_of_prim[prim_of[lum.path]] = f"lux_lum{j}"
-            w.area(j, lum)
+                p = prim_of[lum.path]
+                light_of_prim[p] = f"lux_lum{j}"
+                t = int(np.flatnonzero(scene.surfaces.prim_index == p)[0])
+                mat, two = int(scene.surfaces.material_index[t]), bool(scene.surfaces.two_sided[t])
+                mesh_materials.add((mat, two))
+                w.area(j, lum, alternate=f"mat{mat}_{'2s' if two else '1s'}")
+            else:
+                w.area(j, lum)
         elif name == "point":
             w.point(j, lum)
         else:
             w.photometric(j, lum)
-        if lum.spectrum is not None:
-            w.warnings.append(f"{lum.path}: spectrum {lum.spectrum.name or '(sampled)'} exported as white light")
-    if any(lum.kind == "mesh" for lum in scene.luminaires):
-        w.warnings.append("mesh lights are Radiance light surfaces there: they emit but do not reflect")
-    geometry, used = _geometry(scene, light_of_prim)
-    materials, mat_warnings = _materials(scene, used)
+    housed = [lum for lum in scene.luminaires if _housed(lum)]
+    prims = set(scene.surfaces.prim_paths)
+    bare = [lum for lum in housed if f"{lum.path}/housing" not in prims]
+    if bare:
+        w.warnings.append(f"{len(bare)} luminaire(s) ({sum(l.emitting_area_m2 for l in bare):.3g} m^2) are opaque in "
+                          "Radiance and black to inter-reflected light reaching their emitting side, transparent "
+                          "in luxsim; luxsim.export.radiance.opaque_luminaires(scene) gives luxsim the same black housings")
+    coloured = [lum.path for lum in scene.luminaires if lum.spectrum is not None]
+    if coloured:
+        w.warnings.append(f"luminaire spectra exported as white light: {', '.join(coloured)}")
+    geometry, used, n_polygons = _geometry(scene, light_of_prim)
+    materials, mat_warnings = _materials(scene, used | mesh_materials)
     pts = np.concatenate([np.column_stack([g.points_m, g.normals]) for g in grids]) if grids else np.zeros((0, 6))
     warnings = list(scene.warnings) + grid_warnings + mat_warnings + w.warnings
     out = Path(out_dir)
@@ -546,12 +684,13 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
              "luminaires": "# luminaires written by luxsim export radiance\n" + "".join(w.text),
              "sensors": _savetxt(pts, "%.12g") if len(pts) else "",
              "run": _RUN_SH.format(source=scene.source, options=rtrace_options, direct=DIRECT_OPTIONS,
+                                   python=sys.executable or "python3",
                                    k=f"{RADIANCE_EFFICACY_LM_PER_W:g}", wr=RGB_LUMINANCE_WEIGHTS[0],
                                    wg=RGB_LUMINANCE_WEIGHTS[1], wb=RGB_LUMINANCE_WEIGHTS[2])}
     for k, (fname, text) in enumerate(w.webs.values()):
         files[f"web{k}"] = out / fname
         texts[f"web{k}"] = text
-    result = RadianceExport(out_dir=out, files=files, n_polygons=scene.surfaces.n_triangles,
+    result = RadianceExport(out_dir=out, files=files, n_polygons=n_polygons,
                             n_light_polygons=w.n_light_polygons, n_light_spheres=w.n_light_spheres,
                             n_webs=len(w.webs), grids=[(g.path, g.n_points) for g in grids],
                             luminaires=w.records, warnings=warnings)
