@@ -24,7 +24,6 @@ results               :mod:`luxsim.results`, :mod:`luxsim        Results, energy
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Callable
@@ -38,13 +37,13 @@ from .gather import gather_hits
 from .grids import grids_to_solve
 from .mesh import adaptive_subdivision, mesh_scene, patch_edge_for
 from .prepared import PreparedScene
-from .errors import InputError
-from .quality import Quality, get_quality, refine_quality
+from .quality import Quality, get_quality
 from .raycast import RayCaster
-from .results import Results, grid_results, surface_photometry, worst_interval
+from .results import Results, grid_results, surface_photometry
 from .scene import Scene
 from .seeds import stage_rng
 from .spectral import spectral_setup
+from .target import solve_to_target
 from .transport.direct import direct_illuminance
 from .transport.formfactors import split_form_factors
 from .transport.patch_direct import patch_direct_illuminance
@@ -223,53 +222,9 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     scene = load_scene(stage_or_path)
     if target_error is None:
         return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error)
-    return _solve_to_target(scene, q, seed, bands, report, make_default_grid, mesh_error, target_error, max_time_s)
-
-
-def _solve_to_target(scene: Scene, q: Quality, seed: int, bands: int | None, report: Progress,
-                     make_default_grid: bool, mesh_error: bool, target_error: float,
-                     max_time_s: float | None) -> Results:
-    """Solve, then refine where the widest interval says it pays, until the target is met."""
-    if not (math.isfinite(target_error) and 0 < target_error < 1):
-        raise InputError("--target-error", f"must be a relative half-width in (0, 1), got {target_error}")
-    if max_time_s is not None and not (math.isfinite(max_time_s) and max_time_s > 0):
-        raise InputError("--max-time", f"must be a time in seconds > 0, got {max_time_s}")
-    t_start = time.perf_counter()
-    steps: list[dict] = []
-    while True:
-        t0 = time.perf_counter()
-        res = _solve_once(scene, q, seed, bands, lambda stage, frac: None, make_default_grid, mesh_error)
-        took = time.perf_counter() - t0
-        worst, parts, where = worst_interval(res.grids)
-        met = worst <= target_error
-        steps.append({"quality": q.to_dict(), "patches": res.patches["count"], "time_s": round(took, 3),
-                      "worst_ci95_rel": worst, "worst_sensor": where, "parts_rel": parts,
-                      "timings_s": res.timings_s})
-        report(f"target {target_error:.2%}: worst interval {worst:.3%} at {where}", min(0.95, target_error / max(worst, 1e-300)))
-        if met:
-            reason = "target met"
-            break
-        q_next, changes = refine_quality(q, parts, target_error, res.quality["patch_edge_used_m"])
-        if not changes:
-            reason = "nothing left to refine"
-            break
-        elapsed = time.perf_counter() - t_start
-        factor = 1.0
-        for knob, (old, new) in changes.items():  # cost ~ rays, or ~ 1 / edge^2 for the mesh
-            factor = max(factor, (old / new) ** 2 if knob == "patch_edge_m" else new / old)
-        if max_time_s is not None and elapsed + took * factor > max_time_s:
-            reason = f"the next step (~{took * factor:.0f} s) would exceed --max-time {max_time_s:g} s"
-            break
-        steps[-1]["refined"] = {k: {"from": a, "to": b} for k, (a, b) in changes.items()}
-        q = q_next
-    report("done", 1.0)
-    res.target = {"target_error_rel": target_error, "achieved_rel": worst, "met": met, "stopped_because": reason,
-                  "max_time_s": max_time_s, "total_time_s": round(time.perf_counter() - t_start, 3),
-                  "steps": steps}
-    if not met:
-        res.warnings.append(f"--target-error {target_error:.3%} not met: worst interval {worst:.3%} at {where} "
-                            f"({reason})")
-    return res
+    return solve_to_target(lambda qq: _solve_once(scene, qq, seed, bands, lambda stage, frac: None,
+                                                   make_default_grid, mesh_error),
+                           q, target_error, max_time_s, report)
 
 
 def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: Progress,

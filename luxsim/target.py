@@ -1,0 +1,91 @@
+"""``--target-error``: solve, refine where the widest interval says it pays, repeat.
+
+The policy (which knob shrinks which part of ci95, by how much) is
+:func:`luxsim.quality.refine_quality`; this module only runs the loop around a solve it is given,
+keeps the time budget and records every step in ``Results.target``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from .errors import InputError
+from .quality import Quality, refine_quality
+from .results import worst_interval
+
+if TYPE_CHECKING:
+    from .results import Results
+
+__all__ = ["solve_to_target"]
+
+
+def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, target_error: float,
+                    max_time_s: float | None, report: Callable[[str, float], None]) -> "Results":
+    """Solve, then refine where the widest interval says it pays, until the target is met.
+
+    Parameters
+    ----------
+    solve_once : callable(Quality) -> Results
+        One complete solve at fixed settings (the pipeline's).
+    q : Quality
+        Where to start.
+    target_error : float
+        Relative 95 % half-width wanted at every sensor, in (0, 1).
+    max_time_s : float or None
+        Wall-time budget, s.
+    report : callable(str, float)
+        Progress: the current worst interval.
+
+    Returns
+    -------
+    Results
+        Of the last solve, with ``target`` recording every step (and a warning when not met).
+
+    Raises
+    ------
+    InputError
+        ``target_error`` outside (0, 1) or a ``max_time_s`` that is not a positive time.
+    """
+    if not (math.isfinite(target_error) and 0 < target_error < 1):
+        raise InputError("--target-error", f"must be a relative half-width in (0, 1), got {target_error}")
+    if max_time_s is not None and not (math.isfinite(max_time_s) and max_time_s > 0):
+        raise InputError("--max-time", f"must be a time in seconds > 0, got {max_time_s}")
+    t_start = time.perf_counter()
+    steps: list[dict] = []
+    while True:
+        t0 = time.perf_counter()
+        res = solve_once(q)
+        took = time.perf_counter() - t0
+        worst, parts, where = worst_interval(res.grids)
+        met = worst <= target_error
+        steps.append({"quality": q.to_dict(), "patches": res.patches["count"], "time_s": round(took, 3),
+                      "worst_ci95_rel": worst, "worst_sensor": where, "parts_rel": parts,
+                      "timings_s": res.timings_s})
+        report(f"target {target_error:.2%}: worst interval {worst:.3%} at {where}", min(0.95, target_error / max(worst, 1e-300)))
+        if met:
+            reason = "target met"
+            break
+        q_next, changes = refine_quality(q, parts, target_error, res.quality["patch_edge_used_m"])
+        if not changes:
+            reason = "nothing left to refine"
+            break
+        elapsed = time.perf_counter() - t_start
+        factor = 1.0
+        for knob, (old, new) in changes.items():  # cost ~ rays, or ~ 1 / edge^2 for the mesh
+            factor = max(factor, (old / new) ** 2 if knob == "patch_edge_m" else new / old)
+        if max_time_s is not None and elapsed + took * factor > max_time_s:
+            reason = f"the next step (~{took * factor:.0f} s) would exceed --max-time {max_time_s:g} s"
+            break
+        steps[-1]["refined"] = {k: {"from": a, "to": b} for k, (a, b) in changes.items()}
+        q = q_next
+    report("done", 1.0)
+    res.target = {"target_error_rel": target_error, "achieved_rel": worst, "met": met, "stopped_because": reason,
+                  "max_time_s": max_time_s, "total_time_s": round(time.perf_counter() - t_start, 3),
+                  "steps": steps}
+    if not met:
+        res.warnings.append(f"--target-error {target_error:.3%} not met: worst interval {worst:.3%} at {where} "
+                            f"({reason})")
+    return res
