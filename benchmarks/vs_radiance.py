@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/vs_radiance.py --quick            # about 2 min (see benchmarks/README.md)
-    python benchmarks/vs_radiance.py --runs 3           # the full comparison (about 45 min on 2 cores)
+    python benchmarks/vs_radiance.py --runs 3           # the full comparison (about 70 min on 2 shared cores)
 
 Scenes: (a) the closed 4 m cube with an isotropic 10 000 lm point at its centre, rho = 0.5, 0.9
 and 0.95, sensors 1 mm above the floor facing up (10 x 10 cell centres; 4 x 4 with --quick);

@@ -51,7 +51,7 @@ TOL_LUXSIM = 1e-9
 #: Office panels: Radiance vs a 200 x 200 midpoint rule over each opening; measured max 3.1e-4.
 TOL_OFFICE = 1e-3
 #: Closed cube, floor-average inter-reflected light vs rho Phi / (S (1 - rho)), 16 x 16 floor
-#: sensors (a midpoint rule over the floor): measured Radiance +0.14 %, luxsim draft +0.35 %.
+#: sensors (a midpoint rule over the floor): measured Radiance +0.19 %, luxsim draft +0.41 %.
 TOL_CUBE = 1e-2
 
 SENSORS = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.5, 0.4, 0.0], [1.2, -0.7, 0.0], [-2.0, 1.5, 0.0]])
