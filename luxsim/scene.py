@@ -17,6 +17,7 @@ import numpy as np
 __all__ = [
     "Spectrum",
     "Material",
+    "MaterialTexture",
     "Surfaces",
     "IntensityDistribution",
     "Luminaire",
@@ -63,6 +64,43 @@ class Material:
     name: str
     reflectance: float
     reflectance_spectrum: Spectrum | None = None
+    texture: "MaterialTexture | None" = None
+    """The texture its diffuse colour comes from, for the per-patch lookup
+    (``--texture-lookup patch``, :mod:`luxsim.patch_textures`); ``reflectance`` stays the
+    prim's area-weighted mean.  None: untextured, or not looked up per patch."""
+    texture_note: str = ""
+    """Why a textured material has no ``texture`` (no UVs, two textures, ...): the per-patch
+    lookup falls back to the mean and warns with this."""
+
+
+@dataclass
+class MaterialTexture:
+    """A diffuse-colour texture as the per-patch lookup needs it: linear RGB
+    ``rgb(st) = scale * T(st) + bias`` with T bilinear in the texels
+    (:mod:`luxsim.texture_sampling` conventions).
+
+    Attributes
+    ----------
+    image : ndarray (H, W, 3)
+        Linear texels (colour space already decoded), row 0 = the top of the image.
+    wrap_s, wrap_t : str
+        ``repeat``, ``clamp``, ``mirror`` or ``black``.
+    scale, bias : ndarray (3,)
+        Affine map from texel to linear reflectance (UsdUVTexture scale/bias, a surface
+        weight such as standard_surface ``base``).
+    primvar : str
+        The texture-coordinate primvar read (``Surfaces.uv`` holds it).
+    source : str
+        The image file (for messages).
+    """
+
+    image: np.ndarray
+    wrap_s: str = "repeat"
+    wrap_t: str = "repeat"
+    scale: np.ndarray = field(default_factory=lambda: np.ones(3))
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    primvar: str = "st"
+    source: str = ""
 
 
 @dataclass
@@ -95,6 +133,9 @@ class Surfaces:
     prim_paths: list[str]
     two_sided: np.ndarray | None = None
     prim_vertex_start: np.ndarray | None = None
+    uv: np.ndarray | None = None
+    """(T, 3, 2) texture coordinates of each triangle's corners (the primvar its material's
+    texture reads), NaN where there are none; None: no triangle has any."""
 
     def __post_init__(self) -> None:
         self.vertices_m = np.asarray(self.vertices_m, dtype=np.float64).reshape(-1, 3)

@@ -309,5 +309,8 @@ def with_openings(scene: Scene) -> Scene:
     surfaces = Surfaces(np.concatenate(verts), np.concatenate(tris), np.concatenate(mats), np.concatenate(prims),
                         paths, np.concatenate(two),
                         None if starts is None else np.asarray(starts, dtype=np.int64))
+    if s.uv is not None:  # openings have no texture coordinates
+        n_new = surfaces.n_triangles - s.n_triangles
+        surfaces.uv = np.concatenate([s.uv, np.full((n_new, 3, 2), np.nan)])
     return dataclasses.replace(scene, surfaces=surfaces, materials=materials, luminaires=lums,
                                warnings=list(scene.warnings) + warnings)

@@ -32,6 +32,8 @@ import os
 import numpy as np
 
 from ..errors import InputError
+from ..scene import MaterialTexture
+from ..texture_sampling import WRAP_MODES
 from . import textures
 
 __all__ = ["surface_colour", "PREVIEW_IDS", "STANDARD_SURFACE_ID", "UNKNOWN_GREY"]
@@ -50,6 +52,8 @@ class _Ctx:
         self.material, self.prim, self.M, self.mpu, self.time, self.warnings = material, prim, M, mpu, time, warnings
         self.mpath = str(material.GetPath())
         self.per_prim = False
+        self.lookups: list[dict] = []   # textures looked up through this prim's UVs (per-patch lookup)
+        self.notes: list[str] = []      # why a texture cannot be looked up per patch
 
 
 def _shader_id(shader) -> str:
@@ -121,38 +125,23 @@ def _asset(shader, name: str, ctx) -> tuple[str | None, str, object]:
 def _uv_triangles(ctx, varname: str):
     """World triangles (T, 3, 3) and their UVs (T, 3, 2) of the prim, or None without that primvar."""
     from pxr import UsdGeom
+    from .texcoords import face_varying_uv
     prim = ctx.prim
     if prim is None or not prim.IsA(UsdGeom.Mesh):
         return None
-    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(varname)
-    if not pv or not pv.HasAuthoredValue():
+    fv_uv, reason = face_varying_uv(prim, varname, ctx.time)
+    if fv_uv is None:
+        ctx.notes.append(reason)
+        if "values for" in reason:
+            ctx.warnings.append(f"{ctx.mpath}: {reason} on {prim.GetPath()}; using the image mean")
         return None
-    st = pv.ComputeFlattened(ctx.time)
     mesh = UsdGeom.Mesh(prim)
     pts = mesh.GetPointsAttr().Get(ctx.time)
     counts = mesh.GetFaceVertexCountsAttr().Get(ctx.time)
     idx = mesh.GetFaceVertexIndicesAttr().Get(ctx.time)
-    if st is None or pts is None or counts is None or idx is None:
-        return None
-    st = np.asarray(st, dtype=np.float64).reshape(-1, 2)
     pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
     counts = np.asarray(counts, dtype=np.int64)
     idx = np.asarray(idx, dtype=np.int64)
-    interp = pv.GetInterpolation()
-    n_fv = len(idx)
-    face_of_fv = np.repeat(np.arange(len(counts)), counts)
-    if interp == UsdGeom.Tokens.faceVarying and len(st) == n_fv:
-        fv_uv = st
-    elif interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying) and len(st) == len(pts):
-        fv_uv = st[idx]
-    elif interp == UsdGeom.Tokens.uniform and len(st) == len(counts):
-        fv_uv = st[face_of_fv]
-    elif interp == UsdGeom.Tokens.constant and len(st) >= 1:
-        fv_uv = np.repeat(st[:1], n_fv, axis=0)
-    else:
-        ctx.warnings.append(f"{ctx.mpath}: primvars:{varname} on {prim.GetPath()} has {len(st)} values for "
-                            f"{interp} interpolation; using the image mean")
-        return None
     holes = set(int(h) for h in (mesh.GetHoleIndicesAttr().Get(ctx.time) or []))
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     fan = [(s, s + k, s + k + 1) for f, (s, n) in enumerate(zip(start, counts)) if f not in holes
@@ -174,8 +163,12 @@ def _texture_mean(ctx, node, path: str, space: str, output: str, wrap_s: str, wr
         tris = _uv_triangles(ctx, varname)
         if tris is not None:
             ctx.per_prim = True
+            ctx.lookups.append({"image": textures.channels(img, output), "wrap_s": wrap_s, "wrap_t": wrap_t,
+                                "primvar": varname, "source": path, "node": str(node.GetPath()),
+                                "scale": np.ones(3), "bias": np.zeros(3)})
             return textures.uv_area_mean(img, tris[0], tris[1], wrap_s, wrap_t, output)
     if varname is None:
+        ctx.notes.append(f"{node.GetPath()} has no texture coordinates connected")
         ctx.warnings.append(f"{ctx.mpath}: {node.GetPath()} has no texture coordinates connected; "
                             f"using the image mean")
     return textures.image_mean(img, output)
@@ -207,7 +200,10 @@ def _wrap_token(shader, name: str, ctx, default: str) -> str:
     inp = shader.GetInput(name)
     v = inp.Get(ctx.time) if inp else None
     v = str(v) if v else default
-    return _MTLX_WRAP.get(v, v if v in ("repeat", "clamp", "mirror", "black") else "repeat")
+    if v not in _MTLX_WRAP and v not in WRAP_MODES:
+        ctx.notes.append(f"{shader.GetPath()}.inputs:{name} = {v!r} is not a wrap mode luxsim supports "
+                         f"({', '.join(WRAP_MODES)})")
+    return _MTLX_WRAP.get(v, v if v in WRAP_MODES else "repeat")
 
 
 def _node_rgb(node, output: str, ctx, where: str) -> np.ndarray:
@@ -224,6 +220,7 @@ def _node_rgb(node, output: str, ctx, where: str) -> np.ndarray:
             return fallback[:3] if output not in ("r", "g", "b", "a") else np.repeat(fallback["rgba".index(output)], 3)
         sp = node.GetInput("sourceColorSpace")
         space = str(sp.Get(ctx.time)) if sp and sp.Get(ctx.time) else "auto"
+        n_before = len(ctx.lookups)
         rgb = _texture_mean(ctx, node, path, space, output or "rgb", _wrap_token(node, "wrapS", ctx, "repeat"),
                             _wrap_token(node, "wrapT", ctx, "repeat"), _varname_of(node, "st", ctx))
         k = "rgba".index(output) if output in ("r", "g", "b", "a") else slice(0, 3)
@@ -231,6 +228,9 @@ def _node_rgb(node, output: str, ctx, where: str) -> np.ndarray:
         bi = node.GetInput("bias")
         scale = np.asarray(sc.Get(ctx.time) if sc and sc.Get(ctx.time) is not None else (1, 1, 1, 1), dtype=np.float64)
         bias = np.asarray(bi.Get(ctx.time) if bi and bi.Get(ctx.time) is not None else (0, 0, 0, 0), dtype=np.float64)
+        for rec in ctx.lookups[n_before:]:  # the same affine map, per patch
+            rec["scale"] = rec["scale"] * scale[k]
+            rec["bias"] = np.broadcast_to(np.asarray(bias[k], dtype=np.float64), (3,)).copy()
         return rgb * scale[k] + bias[k]
     if sid in _MTLX_IMAGES:
         path, raw, attr = _asset(node, "file", ctx)
@@ -261,8 +261,8 @@ def _surface_shader(material):
     return None
 
 
-def surface_colour(material, prim, M, mpu: float, time, warnings: list[str]
-                   ) -> tuple[tuple[float, float, float] | None, bool]:
+def surface_colour(material, prim, M, mpu: float, time, warnings: list[str],
+                   texture_out: list | None = None) -> tuple[tuple[float, float, float] | None, bool]:
     """Linear diffuse reflectance (R, G, B) of a bound material as a renderer would see it.
 
     Parameters
@@ -277,6 +277,10 @@ def surface_colour(material, prim, M, mpu: float, time, warnings: list[str]
     time : pxr.Usd.TimeCode
     warnings : list of str
         Appended to, naming the material.
+    texture_out : list, optional
+        When the colour comes from a texture, appended to: a :class:`luxsim.scene.MaterialTexture`
+        (one texture through the prim's UVs, as an affine map: the per-patch lookup), or a str
+        saying why the texture cannot be looked up per patch.
 
     Returns
     -------
@@ -299,7 +303,10 @@ def surface_colour(material, prim, M, mpu: float, time, warnings: list[str]
         rgb = _rgb_input(shader, "diffuseColor", (0.18, 0.18, 0.18), ctx)
     elif sid == STANDARD_SURFACE_ID:
         base = _float_input(shader, "base", 0.8, ctx)
+        n_before = len(ctx.lookups)
         rgb = base * _rgb_input(shader, "base_color", (1.0, 1.0, 1.0), ctx)
+        for rec in ctx.lookups[n_before:]:
+            rec["scale"], rec["bias"] = rec["scale"] * base, rec["bias"] * base
         for name in ("metalness", "transmission", "subsurface"):
             inp = shader.GetInput(name)
             v = inp.Get(time) if inp else None
@@ -310,4 +317,21 @@ def surface_colour(material, prim, M, mpu: float, time, warnings: list[str]
         warnings.append(f"{ctx.mpath}: surface shader {shader.GetPath()} ({sid or 'no info:id'}) is not "
                         f"understood by luxsim; using grey {UNKNOWN_GREY}")
         rgb = np.full(3, UNKNOWN_GREY)
+    if texture_out is not None:
+        _texture_result(ctx, texture_out)
     return tuple(float(x) for x in rgb), ctx.per_prim
+
+
+def _texture_result(ctx, out: list) -> None:
+    """What the per-patch lookup gets: one texture (an affine map of its texels), or why not."""
+    if len(ctx.lookups) > 1:
+        out.append(f"{len(ctx.lookups)} textures drive the colour ({', '.join(r['node'] for r in ctx.lookups)}); "
+                   f"only one can be looked up per patch")
+    elif ctx.notes:
+        out.append("; ".join(ctx.notes))
+    elif ctx.lookups:
+        r = ctx.lookups[0]
+        out.append(MaterialTexture(np.asarray(r["image"]), r["wrap_s"], r["wrap_t"],
+                                   np.broadcast_to(np.asarray(r["scale"], float), (3,)).copy(),
+                                   np.broadcast_to(np.asarray(r["bias"], float), (3,)).copy(),
+                                   str(r["primvar"]), str(r["source"])))

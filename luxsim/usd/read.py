@@ -129,6 +129,7 @@ class _Builder:
     mats: list = field(default_factory=list)
     prims: list = field(default_factory=list)
     two: list = field(default_factory=list)
+    uvs: list = field(default_factory=list)
     prim_paths: list = field(default_factory=list)
     materials: list = field(default_factory=list)
     material_keys: dict = field(default_factory=dict)
@@ -141,9 +142,11 @@ class _Builder:
     skipped: dict = field(default_factory=dict)
     n_verts: int = 0
 
-    def add_triangles(self, path: str, points_m: np.ndarray, tri: np.ndarray, material: int, two_sided: bool):
+    def add_triangles(self, path: str, points_m: np.ndarray, tri: np.ndarray, material: int, two_sided: bool,
+                      uv: np.ndarray | None = None):
         if len(tri) == 0:
             return
+        self.uvs.append(uv)
         self.prim_paths.append(path)
         self.verts.append(points_m)
         self.tris.append(tri + self.n_verts)
@@ -162,8 +165,12 @@ class _Builder:
         if not self.tris:
             return Surfaces.empty()
         start = np.concatenate([[0], np.cumsum([len(v) for v in self.verts])]).astype(np.int64)
+        uv = None
+        if any(u is not None for u in self.uvs):  # texture coordinates per corner (per-patch texture lookup)
+            uv = np.concatenate([u if u is not None else np.full((len(t), 3, 2), np.nan)
+                                 for u, t in zip(self.uvs, self.tris)])
         return Surfaces(np.concatenate(self.verts), np.concatenate(self.tris), np.concatenate(self.mats),
-                        np.concatenate(self.prims), self.prim_paths, np.concatenate(self.two), start)
+                        np.concatenate(self.prims), self.prim_paths, np.concatenate(self.two), start, uv=uv)
 
 
 # ---------------------------------------------------------------------------------------- utils
@@ -228,12 +235,12 @@ def _luminous_mean(spec: Spectrum) -> float:
     return spectral.luminous_reflectance(spec)
 
 
-def _preview_surface_colour(material, builder: _Builder, prim=None, M=None):
+def _preview_surface_colour(material, builder: _Builder, prim=None, M=None, texture_out=None):
     """Diffuse reflectance of the material's surface shader, and whether it is per prim
     (UsdPreviewSurface / MaterialX, textures averaged through the prim's UVs):
     :mod:`luxsim.usd.materials`."""
     from .materials import surface_colour
-    return surface_colour(material, prim, M, builder.mpu, _t(), builder.warnings)
+    return surface_colour(material, prim, M, builder.mpu, _t(), builder.warnings, texture_out)
 
 
 def _material_for(prim, builder: _Builder, M: np.ndarray | None = None) -> int:
@@ -261,11 +268,18 @@ def _material_for(prim, builder: _Builder, M: np.ndarray | None = None) -> int:
         key = ("grey", owner, float(grey))
         return builder.material_index(key, lambda: Material(owner, float(grey), None))
     if material is not None:
-        rgb, per_prim = _preview_surface_colour(material, builder, prim, M)
+        tex: list = []
+        rgb, per_prim = _preview_surface_colour(material, builder, prim, M, tex)
         if rgb is not None:
             _check_reflectance(owner, rgb, "the surface shader's diffuse colour")
             key = ("rgb", owner, path) if per_prim else ("rgb", owner)
-            return builder.material_index(key, lambda: _rgb_material(owner, rgb))
+            i = builder.material_index(key, lambda: _rgb_material(owner, rgb))
+            if tex:  # for the per-patch texture lookup (luxsim/patch_textures.py)
+                if isinstance(tex[0], str):
+                    builder.materials[i].texture_note = builder.materials[i].texture_note or tex[0]
+                elif per_prim:
+                    builder.materials[i].texture = tex[0]
+            return i
     builder.unbound.append(path)
     return builder.material_index(("default",), lambda: Material("<default grey 0.5>", _DEFAULT_GREY, None))
 
@@ -300,13 +314,25 @@ def _mesh_triangles(prim, M: np.ndarray, builder: _Builder):
         raise InputError(f"{path}.holeIndices", f"face index {int(holes.max() if holes.max() >= len(counts) else holes.min())} "
                                                 f"out of range: the mesh has {len(counts)} faces")
     world = _finite_points(path, _apply(pts, M, builder.mpu))
-    tri = triangulate_faces(world, counts, idx, holes)
+    # triangulated in face-vertex positions (the same triangles: same corners in the same order),
+    # so face-varying data (texture coordinates) follows each corner
+    tri_fv = triangulate_faces(world[idx], counts, np.arange(len(idx)), holes)
     left = mesh.GetOrientationAttr().Get(_t()) == UsdGeom.Tokens.leftHanded
     # a transform with negative determinant mirrors the winding as well
     if left != (np.linalg.det(M[:3, :3]) < 0):
-        tri = tri[:, ::-1]
+        tri_fv = tri_fv[:, ::-1]
     two = bool(mesh.GetDoubleSidedAttr().Get(_t()))
-    return world, tri, two
+    return world, idx[tri_fv], two, tri_fv
+
+
+def _corner_uv(prim, material: Material, tri_fv: np.ndarray) -> np.ndarray | None:
+    """Texture coordinates (T, 3, 2) of the triangles' corners when the material's texture is
+    looked up per patch (:mod:`luxsim.usd.texcoords`), else None."""
+    if material.texture is None:
+        return None
+    from .texcoords import face_varying_uv
+    fv_uv, _ = face_varying_uv(prim, material.texture.primvar, _t())
+    return None if fv_uv is None else fv_uv[tri_fv]
 
 
 def _cube_triangles(prim, M: np.ndarray, builder: _Builder):
@@ -697,12 +723,12 @@ def _prim(prim, M: np.ndarray, b: _Builder, up: np.ndarray, path_override: str |
         got = _mesh_triangles(prim, M, b)
         if got is None:
             return
-        world, tri, two = got
+        world, tri, two, tri_fv = got
         m = _material_for(prim, b, M)
         if prim.HasAPI(UsdLux.MeshLightAPI) and b.unbound and b.unbound[-1] == path:
             b.unbound.pop()  # an emissive mesh without a material is a black opening, like every light
             m = b.material_index(("light-black",), lambda: Material("<light opening, default black>", 0.0, None))
-        b.add_triangles(path, world, tri, m, two)
+        b.add_triangles(path, world, tri, m, two, _corner_uv(prim, b.materials[m], tri_fv))
         if prim.HasAPI(UsdLux.MeshLightAPI):
             _light(prim, M, b, mesh_world=(world, tri, two))
         return

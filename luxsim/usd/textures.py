@@ -18,7 +18,7 @@ All averaging is done on linear values.  Two means:
   interpolated texture at its UVs, with the texture's wrap modes: a lattice of sub-triangle
   centroids per triangle (about two per texel along each edge, 1 to 32 per edge; the centroid
   rule, exact where the interpolated texture is linear over each sub-triangle, e.g. a constant
-  or a ramp).  Per-patch texture lookup (reflectance varying within a prim) is not done.
+  or a ramp).  Per-patch texture lookup (``--texture-lookup patch``): :mod:`luxsim.patch_textures`.
 """
 
 from __future__ import annotations
@@ -29,8 +29,11 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import InputError
+from ..texture_sampling import bilinear as _bilinear, channels as _channels, lattice as _lattice
 
-__all__ = ["load_linear", "image_mean", "uv_area_mean", "srgb_to_linear", "is_srgb"]
+__all__ = ["load_linear", "image_mean", "uv_area_mean", "srgb_to_linear", "is_srgb", "channels"]
+
+channels = _channels
 
 _SRGB_WORDS = {"srgb", "srgb_texture", "srgb_rec709", "srgb_display", "g22_rec709"}
 _LINEAR_WORDS = {"raw", "linear", "lin_rec709", "scene_linear", "lin_srgb", "acescg", "data"}
@@ -93,63 +96,9 @@ def load_linear(path: str, space: str = "auto") -> tuple[np.ndarray, bool]:
     return _load(os.path.abspath(path), os.path.getmtime(path), str(space or "auto"))
 
 
-def _channels(img: np.ndarray, output: str) -> np.ndarray:
-    """The texture output ``rgb`` / ``r`` / ``g`` / ``b`` / ``a`` as (..., 3) linear values."""
-    c = img.shape[-1]
-    if output in ("r", "g", "b", "a"):
-        k = {"r": 0, "g": 1, "b": 2, "a": 3}[output]
-        k = min(k, c - 1) if output != "a" else (3 if c >= 4 else None)
-        ch = img[..., k] if k is not None else np.ones(img.shape[:-1])
-        return np.repeat(ch[..., None], 3, axis=-1)
-    if c >= 3:
-        return img[..., :3]
-    return np.repeat(img[..., :1], 3, axis=-1)
-
-
 def image_mean(img: np.ndarray, output: str = "rgb") -> np.ndarray:
     """Mean linear value of the texels, (3,)."""
     return _channels(img, output).reshape(-1, 3).mean(axis=0)
-
-
-def _wrap(x: np.ndarray, n: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """Integer texel index and validity (``black`` outside) for texel coordinates x."""
-    i = np.floor(x).astype(np.int64)
-    if mode == "clamp":
-        return np.clip(i, 0, n - 1), np.ones(i.shape, bool)
-    if mode == "mirror":
-        m = np.mod(i, 2 * n)
-        return np.where(m < n, m, 2 * n - 1 - m), np.ones(i.shape, bool)
-    if mode == "black":
-        return np.clip(i, 0, n - 1), (i >= 0) & (i < n)
-    return np.mod(i, n), np.ones(i.shape, bool)  # repeat (and useMetadata's usual answer)
-
-
-def _bilinear(img: np.ndarray, uv: np.ndarray, wrap_s: str, wrap_t: str) -> np.ndarray:
-    """Bilinear lookup at UVs (N, 2); st (0, 0) is the bottom-left of the image (USD)."""
-    H, W = img.shape[:2]
-    x = uv[:, 0] * W - 0.5
-    y = (1.0 - uv[:, 1]) * H - 0.5
-    x0 = np.floor(x)
-    y0 = np.floor(y)
-    fx = (x - x0)[:, None]
-    fy = (y - y0)[:, None]
-    out = 0.0
-    for dx, wx in ((0, 1 - fx), (1, fx)):
-        ix, okx = _wrap(x0 + dx, W, wrap_s)
-        for dy, wy in ((0, 1 - fy), (1, fy)):
-            iy, oky = _wrap(y0 + dy, H, wrap_t)
-            out = out + wx * wy * img[iy, ix] * (okx & oky)[:, None]
-    return out
-
-
-def _lattice(m: int) -> np.ndarray:
-    """Barycentric (b1, b2) of the centroids of the m^2 equal sub-triangles of a triangle."""
-    i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
-    up = (i + j) <= m - 1
-    dn = (i + j) <= m - 2
-    a = np.stack([(i[up] + 1 / 3) / m, (j[up] + 1 / 3) / m], 1)
-    b = np.stack([(i[dn] + 2 / 3) / m, (j[dn] + 2 / 3) / m], 1)
-    return np.concatenate([a, b])
 
 
 def uv_area_mean(img: np.ndarray, tri_xyz: np.ndarray, tri_uv: np.ndarray, wrap_s: str = "repeat",
