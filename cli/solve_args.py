@@ -59,6 +59,9 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-memory", default=None, dest="max_memory",
                    help="refuse a solve estimated to need more memory than this, before allocating "
                         "(e.g. 8G, 512M, 60%%; default 75%% of the available memory)")
+    p.add_argument("--texture-lookup", default="prim", choices=("prim", "patch"), dest="texture_lookup",
+                   help="a textured diffuse colour as each prim's area-weighted mean (prim, default) or "
+                        "per patch over its own UV footprint (patch; its estimated error is in ci95)")
     p.add_argument("--no-mesh-error", action="store_false", dest="mesh_error",
                    help="skip the second (coarser) solve that puts the patch-size error into ci95")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -78,7 +81,7 @@ def solve_options(args) -> dict:
                 patch_edge_m=args.patch_edge_m, rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
                 tolerance=args.tolerance, form_factor_method=args.form_factor_method, mesh_error=args.mesh_error,
                 target_error=args.target_error, max_time_s=args.max_time_s, target_on=args.target_on,
-                max_memory_bytes=_memory(args.max_memory))
+                max_memory_bytes=_memory(args.max_memory), texture_lookup=getattr(args, "texture_lookup", "prim"))
 
 
 def purposes_option(args) -> tuple[str, ...] | None:

@@ -45,6 +45,10 @@ class Patches:
     back_twin : ndarray (n_front,), int64
         Index of the back-side twin of each front patch, -1 when the surface is one-sided
         (a ray reaching the back of a one-sided patch is absorbed).
+    surface_partner : ndarray (N,), int64, or None
+        For a patch of a gridded parallelogram, the other source triangle of the pair (the patch
+        may lie in either; ``surface_triangle`` is the first), else -1.  Per-corner data of the
+        source triangles (texture coordinates) is interpolated from the one the point is in.
     """
 
     corners_m: np.ndarray
@@ -60,6 +64,7 @@ class Patches:
     n_degenerate_skipped: int = 0
     n_front: int = 0
     back_twin: np.ndarray | None = None
+    surface_partner: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -125,19 +130,20 @@ def mesh_scene(scene: Scene, max_edge_m: float) -> Patches:
     good = np.isfinite(area) & (area > 1e-14 * max(extent, 1e-9) ** 2)  # relative to scene size
     n_bad = int((~good).sum())
     idx = np.flatnonzero(good)
-    quads, q_parent, used = find_parallelograms(corners[idx], s.material_index[idx] * 2 + s.two_sided[idx],
-                                                s.prim_index[idx])
+    quads, q_parent, used, q_partner = find_parallelograms(corners[idx], s.material_index[idx] * 2 + s.two_sided[idx],
+                                                           s.prim_index[idx], return_partner=True)
     rest = idx[~used]
     sub_t, par_t = subdivide_triangles(corners[rest], max_edge_m)
     sub_q, par_q = subdivide_parallelograms(quads, max_edge_m)
     sub = np.concatenate([sub_q, sub_t])
     parent = np.concatenate([idx[q_parent][par_q], rest[par_t]])
+    partner = np.concatenate([idx[q_partner][par_q], np.full(len(par_t), -1, np.int64)])
     order = np.argsort(parent, kind="stable")  # keep patches of one source together
-    return _assemble(scene, sub[order], parent[order], n_bad)
+    return _assemble(scene, sub[order], parent[order], n_bad, partner[order])
 
 
-def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray, return_partner: bool = False
+                        ) -> tuple[np.ndarray, ...]:
     """Pairs of triangles that form a parallelogram across their shared longest edge.
 
     Rooms are mostly rectangles authored as quads; gridding a rectangle a x b into cells of
@@ -158,11 +164,13 @@ def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
         The first triangle of each pair (index into ``corners``).
     used : ndarray (T,), bool
         Triangles consumed by a quad.
+    partner : ndarray (Q,)
+        The second triangle of each pair (with ``return_partner``).
     """
     T = len(corners)
     used = np.zeros(T, dtype=bool)
     if T < 2:
-        return np.zeros((0, 4, 3)), np.zeros(0, np.int64), used
+        return (np.zeros((0, 4, 3)), np.zeros(0, np.int64), used) + ((np.zeros(0, np.int64),) if return_partner else ())
     c = np.asarray(corners, dtype=np.float64)
     elen = np.linalg.norm(c[:, [1, 2, 0]] - c, axis=2)          # edge k: corner k -> k+1
     k = elen.argmax(axis=1)                                      # the longest edge (diagonal candidate)
@@ -197,6 +205,8 @@ def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
     used[i_idx] = True
     used[j_idx] = True
     quads = np.stack([e1[i_idx], o[j_idx], e2[i_idx], o[i_idx]], axis=1)
+    if return_partner:
+        return quads, i_idx, used, j_idx
     return quads, i_idx, used
 
 
@@ -257,10 +267,15 @@ def refine_patches(scene: Scene, patches: Patches, split: np.ndarray) -> Patches
     parent = np.concatenate([patches.surface_triangle[:nf][keep],
                              np.repeat(patches.surface_triangle[:nf][~keep], 4)])
     corners = np.concatenate([c[keep], halves])
-    return _assemble(scene, corners, parent, patches.n_degenerate_skipped)
+    partner = None
+    if patches.surface_partner is not None:  # children lie in their parent's source pair
+        sp = patches.surface_partner[:nf]
+        partner = np.concatenate([sp[keep], np.repeat(sp[~keep], 4)])
+    return _assemble(scene, corners, parent, patches.n_degenerate_skipped, partner)
 
 
-def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> Patches:
+def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int,
+              partner: np.ndarray | None = None) -> Patches:
     """Patches from front sub-triangles and their source triangles: adds back twins, welds vertices."""
     s = scene.surfaces
     extent = float(np.linalg.norm(np.ptp(s.vertices_m, axis=0))) if len(s.vertices_m) else 1.0
@@ -270,6 +285,8 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
     back_twin[twin_of] = n_front + np.arange(len(twin_of))
     sub = np.concatenate([sub, sub[twin_of][:, ::-1]])
     parent = np.concatenate([parent, parent[twin_of]])
+    if partner is not None:
+        partner = np.concatenate([partner, partner[twin_of]])
     normals = triangle_normals(sub)
     areas = triangle_areas(sub)
     # weld vertices (quantised to 1e-9 of the scene extent) for connectivity
@@ -292,6 +309,7 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
         n_degenerate_skipped=n_bad,
         n_front=n_front,
         back_twin=back_twin,
+        surface_partner=partner,
     )
 
 

@@ -40,6 +40,7 @@ from .luminaires.openings import with_openings
 from .mesh import adaptive_subdivision, mesh_scene, patch_edge_for
 from .metrics import engineering_metrics
 from .observers import observer_grids
+from .patch_textures import check_texture_lookup, texture_setup
 from .prepared import PreparedScene
 from .quality import Quality, get_quality
 from .requirements import apply_requirements
@@ -93,7 +94,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             band_tolerance: float | None = None, adaptive_levels: int | None = None,
             adaptive_threshold: float | None = None, form_factor_method: str | None = None,
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-            max_memory_bytes: int | None = None) -> PreparedScene:
+            max_memory_bytes: int | None = None, texture_lookup: str = "prim") -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
@@ -104,6 +105,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     PreparedScene
     """
     report = progress or (lambda stage, frac: None)
+    texture_lookup = check_texture_lookup(texture_lookup)
     clock = _Clock()
     q = get_quality(quality, patch_edge_m=patch_edge_m, min_divisions=min_divisions, rays_per_patch=rays_per_patch,
                     gather_rays=gather_rays, emitter_subdivision=emitter_subdivision, shadow_samples=shadow_samples,
@@ -152,6 +154,15 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         caster = RayCaster(patches.corners_m[:patches.n_front])
         clock.lap("adaptive")
 
+    pt = patch_rho = patch_rho_err = None
+    if texture_lookup == "patch":  # each patch's own texture footprint (luxsim/patch_textures.py)
+        report("textures", 0.19)
+        pt, redone, patch_rho, patch_rho_err = texture_setup(scene, patches, q.band_tolerance, bands)
+        warnings.extend(pt.warnings)
+        if redone is not None:
+            setup, weighting, reflectance_81 = redone
+        clock.lap("textures")
+
     report("direct", 0.2)
     patch_direct, patch_bound = patch_direct_illuminance(
         patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"), q.direct_points_per_patch,
@@ -181,7 +192,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
         sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err,
-        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound)
+        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound,
+        patch_textures=pt, patch_rho=patch_rho, patch_rho_error=patch_rho_err)
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
@@ -195,7 +207,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
           band_tolerance: float | None = None, adaptive_levels: int | None = None,
           adaptive_threshold: float | None = None, form_factor_method: str | None = None,
           hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-          max_memory_bytes: int | None = None) -> Results:
+          max_memory_bytes: int | None = None, texture_lookup: str = "prim") -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -233,6 +245,9 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     max_memory_bytes : int, optional
         Refuse (InputError) a solve whose estimated memory exceeds this, before allocating
         (default 75 % of the available memory; :mod:`luxsim.memory_guard`).
+    texture_lookup : {"prim", "patch"}
+        A textured diffuse colour as each prim's area-weighted mean (default), or per patch over
+        its own UV footprint (:mod:`luxsim.patch_textures`; its estimated error is in ci95).
 
     Returns
     -------
@@ -245,19 +260,22 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
                     hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
+    texture_lookup = check_texture_lookup(texture_lookup)
     scene = load_scene(stage_or_path)
     if target_error is None:
-        return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes)
+        return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes,
+                           texture_lookup)
     return solve_to_target(lambda qq: _solve_once(scene, qq, seed, bands, lambda stage, frac: None,
-                                                   make_default_grid, mesh_error, max_memory_bytes),
+                                                   make_default_grid, mesh_error, max_memory_bytes, texture_lookup),
                            q, target_error, max_time_s, report, target_on)
 
 
 def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: Progress,
-                make_default_grid: bool, mesh_error: bool, max_memory_bytes: int | None = None) -> Results:
+                make_default_grid: bool, mesh_error: bool, max_memory_bytes: int | None = None,
+                texture_lookup: str = "prim") -> Results:
     """prepare + evaluate + (mesh-error companion) + results, at fixed settings."""
     prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
-                   max_memory_bytes=max_memory_bytes)
+                   max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral
     clock = _Clock()
     report("solve", 0.7)
@@ -269,7 +287,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
         coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
-                         patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes)
+                         patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes,
+                         texture_lookup=texture_lookup)
         ev_coarse = coarse.evaluate(form_factor_error=True)
         ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
                                              ev_coarse.gather.illuminance_lux.sum(axis=1))
@@ -283,7 +302,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     clock.lap("engineering")
     report("done", 1.0)
     incident = ev.E0 + ff.matrix @ sol.radiosity
-    surfaces, patch_table = surface_photometry(scene, patches, incident, sol.radiosity, ev.E0)
+    surfaces, patch_table = surface_photometry(scene, patches, incident, sol.radiosity, ev.E0, ev.rho)
     balance = energy_balance(float(sum(l.flux_lm for l in scene.luminaires)), patches.areas_m2, ev.rho, ev.E0,
                              sol.radiosity, incident, ff, float(prep.direct_reached_lm.sum()),
                              float(np.sqrt((prep.direct_reached_stderr_lm ** 2).sum())))
@@ -321,7 +340,9 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                  "uniform_count": prep.n_uniform_patches, "adaptive_levels": q.adaptive_levels,
                  "form_factor_nnz": ff.nnz, "rays_per_patch": q.rays_per_patch,
                  "form_factor_method": q.form_factor_method,
-                 "degenerate_skipped": patches.n_degenerate_skipped},
+                 "degenerate_skipped": patches.n_degenerate_skipped,
+                 "texture_lookup": prep.patch_textures.summary() if prep.patch_textures is not None
+                 else {"lookup": "prim"}},
         internals={"patches": patches, "radiosity_lm_m2": sol.radiosity, "direct_lux": ev.E0,
                    "irradiance_lux": incident, "rho": ev.rho, "form_factors": ff, "scene": scene,
                    "form_factor_halves": prep.form_factor_halves},

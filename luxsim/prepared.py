@@ -74,6 +74,12 @@ class PreparedScene:
     sensor_direct_bound_lux, patch_direct_bound_lux : ndarray (S or N, n_luminaires)
         Bound of the quadrature error of the direct light over a photometric opening (the
         far-field rule or its split), lx (0 for other luminaires).
+    patch_textures : PatchTextures or None
+        Per-patch texture lookup (``texture_lookup="patch"``, :mod:`luxsim.patch_textures`);
+        None: every patch has its material's reflectance.
+    patch_rho, patch_rho_error : ndarray (N, K) or None
+        Band reflectance of the textured patches (rows of the others unused) and its estimated
+        lookup error.
     """
 
     scene: Scene
@@ -101,6 +107,29 @@ class PreparedScene:
     sensor_direct_exact: np.ndarray | None = None
     sensor_direct_bound_lux: np.ndarray | None = None
     patch_direct_bound_lux: np.ndarray | None = None
+    patch_textures: object | None = None
+    patch_rho: np.ndarray | None = None
+    patch_rho_error: np.ndarray | None = None
+
+    def patch_reflectance(self, reflectance_81: np.ndarray | None = None,
+                          material_rho: np.ndarray | None = None) -> np.ndarray:
+        """Band reflectance of every patch (N, K): its material's, or its texture's (per-patch lookup).
+
+        With other material reflectances than the scene's (``reflectance_81`` / ``material_rho``),
+        a textured patch keeps its texture's pattern: its value is scaled by the material's new
+        / original band reflectance (clipped to [0, 1])."""
+        mrho = self.band_reflectance(reflectance_81) if material_rho is None else np.asarray(material_rho, float)
+        rho = mrho[self.patches.material_index]
+        if self.patch_rho is None:
+            return rho
+        t = self.patch_textures.textured
+        if reflectance_81 is None and material_rho is None:
+            rho[t] = self.patch_rho[t]
+            return rho
+        base = self.spectral.material_rho[self.patches.material_index[t]]
+        ratio = np.divide(rho[t], base, out=np.ones_like(base), where=base > 0)
+        rho[t] = np.clip(self.patch_rho[t] * ratio, 0.0, 1.0)
+        return rho
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""
@@ -142,8 +171,7 @@ class PreparedScene:
         q = self.quality
         n_lum = len(self.scene.luminaires)
         scale = np.ones(n_lum) if flux_scale is None else np.asarray(flux_scale, dtype=np.float64).reshape(n_lum)
-        mrho = self.band_reflectance(reflectance_81) if material_rho is None else np.asarray(material_rho, float)
-        rho = mrho[self.patches.material_index]
+        rho = self.patch_reflectance(reflectance_81, material_rho)
         frac = self.spectral.luminaire_fractions * scale[:, None]
         E0 = self.patch_direct_lux @ frac if n_lum else np.zeros((self.patches.n, self.spectral.K))
         sol = solve_radiosity(self.form_factors.matrix, rho, E0, self.patches.areas_m2,
@@ -172,10 +200,28 @@ class PreparedScene:
             s_b = solve_radiosity(self.form_factors.matrix, rho, self.patch_direct_bound_lux @ frac,
                                   self.patches.areas_m2, method=solver or q.solver, tol=q.tolerance if tol is None else tol)
             r_bound = gather_from_hits(self.gather_hits, s_b.radiosity).illuminance_lux.sum(axis=1)
+        t_bound = None
+        if direct_bound and self.patch_rho_error is not None and self.patch_rho_error.any():
+            t_bound = self._texture_bound(rho, E0, sol.radiosity, solver or q.solver, q.tolerance if tol is None else tol)
         proxy = self.spectral.bands.proxy_error
         band_bound = (proxy * gat.illuminance_lux.sum(axis=1)) if np.isfinite(proxy) and proxy > 0 else None
         return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig, band_bound_lux=band_bound,
-                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound)
+                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound,
+                          texture_bound_lux=t_bound)
+
+    def _texture_bound(self, rho: np.ndarray, E0: np.ndarray, B: np.ndarray, method: str, tol: float) -> np.ndarray:
+        """The per-patch texture lookup's estimated error carried to the sensors, lx (S,).
+
+        To first order an error d_rho of the patch reflectances changes B by
+        dB = (I - rho F)^-1 (d_rho H), H = E0 + F B the incident illuminance.  The operator is
+        positive and grows with rho, so solving with rho' = rho + |d_rho| and the source
+        |d_rho| H bounds |dB| (the system B' = rho' (S + F B') with S = |d_rho| H / rho')."""
+        d = np.abs(self.patch_rho_error)
+        H = E0 + self.form_factors.matrix @ B
+        rho_up = np.minimum(rho + d, 1.0)
+        src = np.divide(d * H, rho_up, out=np.zeros_like(H), where=rho_up > 0)
+        s_t = solve_radiosity(self.form_factors.matrix, rho_up, src, self.patches.areas_m2, method=method, tol=tol)
+        return gather_from_hits(self.gather_hits, s_t.radiosity).illuminance_lux.sum(axis=1)
 
 
 @dataclass
@@ -209,6 +255,9 @@ class Evaluation:
     reflected_direct_bound_lux : ndarray (S,) or None
         That bound for the patches' direct light, carried through the inter-reflection to the
         sensors, lx (``evaluate(direct_bound=True)``).
+    texture_bound_lux : ndarray (S,) or None
+        The per-patch texture lookup's estimated error, carried through the inter-reflection to
+        the sensors, lx (``evaluate(direct_bound=True)`` with ``texture_lookup="patch"``).
     """
 
     solution: SolveResult
@@ -223,6 +272,7 @@ class Evaluation:
     direct_exact: np.ndarray | None = None
     direct_bound_lux: np.ndarray | None = None
     reflected_direct_bound_lux: np.ndarray | None = None
+    texture_bound_lux: np.ndarray | None = None
 
     @property
     def illuminance_lux(self) -> np.ndarray:
@@ -238,4 +288,4 @@ class Evaluation:
     def ci95_lux(self) -> np.ndarray:
         """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
         return ci95_half_width(self.sigma_lux, self.mesh_bound_lux, self.band_bound_lux, self.direct_bound_lux,
-                               self.reflected_direct_bound_lux)
+                               self.reflected_direct_bound_lux, self.texture_bound_lux)

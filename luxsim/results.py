@@ -196,18 +196,22 @@ class Results:
         return buf.getvalue()
 
     def patches_csv(self) -> str:
-        """One row per patch: prim, centroid, normal, area, illuminance, exitance, luminance."""
+        """One row per patch: prim, centroid, normal, area, illuminance, exitance, luminance
+        (and its luminous reflectance ``rho``, when known: per patch with ``--texture-lookup patch``)."""
         t = self.patch_table
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["prim", "x_m", "y_m", "z_m", "nx", "ny", "nz", "area_m2", "E_lux", "M_lm_m2", "L_cd_m2",
-                    "run_id"])
+        has_rho = bool(t) and "reflectance" in t
+        w.writerow(["prim", "x_m", "y_m", "z_m", "nx", "ny", "nz", "area_m2", "E_lux", "M_lm_m2", "L_cd_m2"]
+                   + (["rho"] if has_rho else []) + ["run_id"])
         if t:
+            rho = t["reflectance"] if has_rho else [None] * len(t["area_m2"])
             for row in zip(t["prim"], t["centroid_m"], t["normal"], t["area_m2"], t["illuminance_lux"],
-                           t["exitance_lm_m2"], t["luminance_cd_m2"]):
-                p, c, n, a, e, m, l = row
+                           t["exitance_lm_m2"], t["luminance_cd_m2"], rho):
+                p, c, n, a, e, m, l, r = row
                 w.writerow([p, f"{c[0]:.5f}", f"{c[1]:.5f}", f"{c[2]:.5f}", f"{n[0]:.4f}", f"{n[1]:.4f}",
-                            f"{n[2]:.4f}", f"{a:.6g}", f"{e:.6g}", f"{m:.6g}", f"{l:.6g}", self.run_id])
+                            f"{n[2]:.4f}", f"{a:.6g}", f"{e:.6g}", f"{m:.6g}", f"{l:.6g}"]
+                           + ([f"{r:.6g}"] if has_rho else []) + [self.run_id])
         return buf.getvalue()
 
     def add_to(self, out: OutputSet) -> dict[str, Path]:
@@ -278,7 +282,7 @@ def _luminaire_positions(luminaires: list[dict]):
 
 
 def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray, radiosity: np.ndarray,
-                       direct: np.ndarray) -> tuple[list[dict], dict]:
+                       direct: np.ndarray, rho: np.ndarray | None = None) -> tuple[list[dict], dict]:
     """Per-patch exitance and luminance, and their area-weighted means per source prim.
 
     Exitance M = reflected radiosity + emission (mesh emitters' front side), lm/m^2; a
@@ -294,6 +298,10 @@ def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray,
         Reflected exitance, lm/m^2.
     direct : ndarray (N, K)
         Direct illuminance, lx.
+    rho : ndarray (N, K), optional
+        Patch band reflectances: adds the column ``reflectance``, the luminous reflectance
+        under the patch's incident light, sum_k rho_k E_k / sum_k E_k (reflected luminance =
+        reflectance x illuminance / pi; the band mean where unlit).
 
     Returns
     -------
@@ -325,6 +333,9 @@ def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray,
     table = {"prim": prim_paths[patches.prim_index], "centroid_m": patches.centroids_m,
              "normal": patches.normals, "area_m2": A, "illuminance_lux": E, "exitance_lm_m2": M,
              "luminance_cd_m2": M / np.pi}
+    if rho is not None:
+        r = np.asarray(rho, dtype=np.float64)
+        table["reflectance"] = np.where(E > 0, (r * incident).sum(axis=1) / np.where(E > 0, E, 1.0), r.mean(axis=1))
     return surfaces, table
 
 
@@ -364,7 +375,8 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
              "band": evaluation.band_bound_lux if evaluation.band_bound_lux is not None else zero,
              "direct_bound": evaluation.direct_bound_lux if evaluation.direct_bound_lux is not None else zero,
              "reflected_bound": (evaluation.reflected_direct_bound_lux
-                                 if evaluation.reflected_direct_bound_lux is not None else zero)}
+                                 if evaluation.reflected_direct_bound_lux is not None else zero),
+             "texture": evaluation.texture_bound_lux if evaluation.texture_bound_lux is not None else zero}
     if direct_exact is None:
         direct_exact = np.ones(Ed_lum.shape, dtype=bool)
     XYZ = Ed_lum @ setup.luminaire_xyz_per_lux + gat.illuminance_lux @ setup.band_xyz_per_lux

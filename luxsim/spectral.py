@@ -72,6 +72,9 @@ __all__ = [
     "blackbody",
     "d65",
     "tint",
+    "rgb_reflectance_basis",
+    "rgb_to_reflectance_81",
+    "band_reflectance_rgb",
     "reflectance_from_rgb",
     "luminous_reflectance",
     "BandSet",
@@ -404,6 +407,34 @@ def reflectance_from_rgb(rgb: Sequence[float]) -> Spectrum:
         raise InputError(where, "linear sRGB reflectance components must lie in [0, 1]")
     return Spectrum(REFERENCE_WAVELENGTHS_NM.copy(), _uplift(a),
                     name=f"reflectance from linear sRGB ({a[0]:g}, {a[1]:g}, {a[2]:g})")
+
+
+def rgb_reflectance_basis() -> np.ndarray:
+    """The three spectra (3, 81) :func:`reflectance_from_rgb` combines: for linear sRGB ``c`` in
+    [0, 1]^3 its result is ``c @ basis`` (Mallett-Yuksel 2019 is linear in RGB; grey inputs are
+    made exactly flat there, here within 1e-5)."""
+    return np.stack([_uplift(np.eye(3)[i]) for i in range(3)])
+
+
+def rgb_to_reflectance_81(rgb: np.ndarray) -> np.ndarray:
+    """Reflectance spectra (N, 81) of linear-sRGB colours (N, 3) in [0, 1], as
+    :func:`reflectance_from_rgb` gives them (grey rows exactly flat), vectorised."""
+    c = np.asarray(rgb, dtype=np.float64).reshape(-1, 3)
+    out = np.clip(c @ rgb_reflectance_basis(), 0.0, 1.0)
+    grey = (c[:, 0] == c[:, 1]) & (c[:, 1] == c[:, 2])
+    out[grey] = c[grey, :1]
+    return out
+
+
+def band_reflectance_rgb(rgb: np.ndarray, weighting: np.ndarray, bands: "BandSet") -> np.ndarray:
+    """Band reflectances (N, K) of linear-sRGB colours (N, 3): :func:`band_reflectance` of
+    :func:`rgb_to_reflectance_81`, by linearity ``rgb @ band_reflectance(basis)`` (grey rows
+    exactly their value in every band, as grey materials)."""
+    c = np.asarray(rgb, dtype=np.float64).reshape(-1, 3)
+    out = np.clip(c @ band_reflectance(rgb_reflectance_basis(), weighting, bands), 0.0, 1.0)
+    grey = (c[:, 0] == c[:, 1]) & (c[:, 1] == c[:, 2])
+    out[grey] = c[grey, :1]
+    return out
 
 
 def tint(spectrum: Spectrum, rgb: Sequence[float]) -> Spectrum:
@@ -960,7 +991,8 @@ def _luminaire_spd(lum: "Luminaire") -> np.ndarray:
     return to_reference_grid(lum.spectrum if lum.spectrum is not None else d65())
 
 
-def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, return_inputs: bool = False
+def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, return_inputs: bool = False,
+                   extra_reflectances: np.ndarray | None = None
                    ) -> "SpectralSetup | tuple[SpectralSetup, np.ndarray, np.ndarray]":
     """Choose the computation bands for a scene ("model only what the scene requires").
 
@@ -973,6 +1005,9 @@ def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, r
         Force this many bands (``--bands``).
     return_inputs : bool
         Also return the weighting SPD W (81,) and the materials' reflectances (n_materials, 81).
+    extra_reflectances : ndarray (M, 81), optional
+        More reflectances the band choice must represent (textured patches' colours,
+        :mod:`luxsim.patch_textures`); they get no row in ``material_rho``.
 
     Returns
     -------
@@ -987,14 +1022,16 @@ def spectral_setup(scene: "Scene", tolerance: float, bands: int | None = None, r
     W = weighting_spd([l.flux_lm for l in scene.luminaires], spds)
     refl = [to_reference_grid(m.reflectance_spectrum) if m.reflectance_spectrum is not None
             else np.full(N_SAMPLES, m.reflectance) for m in scene.materials]
+    choose = refl + ([np.asarray(r, dtype=np.float64) for r in extra_reflectances]
+                     if extra_reflectances is not None else [])
     if bands is not None:
         if not 1 <= int(bands) <= N_SAMPLES:
             raise InputError("--bands", f"must be between 1 and {N_SAMPLES}, got {bands}")
         bs = make_bands(int(bands), W)
         bs.reason = f"K = {bs.K} set by the user (--bands)"
-        bs.proxy_error = interreflection_proxy_error(refl, W, bs) if refl else 0.0
+        bs.proxy_error = interreflection_proxy_error(choose, W, bs) if choose else 0.0
     else:
-        bs = choose_bands(refl, W, tolerance)
+        bs = choose_bands(choose, W, tolerance)
     rho = np.array([band_reflectance(r, W, bs) for r in refl]).reshape(len(refl), bs.K)
     # grey materials are exactly their stated value in every band
     for i, m in enumerate(scene.materials):

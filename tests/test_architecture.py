@@ -22,6 +22,7 @@ LAYERS: list[tuple[str, int]] = [
     ("luxsim.spectral", 2), ("luxsim.photometry", 2), ("luxsim.quality", 2), ("luxsim.grids", 2), ("luxsim.floorplan", 2), ("luxsim.isolux", 2),
     ("luxsim.mesh", 2), ("luxsim.raycast", 2), ("luxsim.render", 2), ("luxsim.error_budget", 2), ("luxsim.stat_intervals", 3),
     ("luxsim.shading", 2), ("luxsim.tonemap", 2), ("luxsim.camera", 2),
+    ("luxsim.texture_sampling", 2), ("luxsim.patch_textures", 2),
     ("luxsim.usd", 3), ("luxsim.usd.stage_options", 3), ("luxsim.usd.shaping_attrs", 3),
     ("luxsim.usd.materials", 3), ("luxsim.usd.textures", 3),
     ("luxsim.luminaires", 3), ("luxsim.luminaires.shaping", 3), ("luxsim.luminaires.openings", 3), ("luxsim.transport", 3), ("luxsim.radiosity", 3),
