@@ -259,3 +259,27 @@ def texture_setup(scene: Scene, patches: Patches, band_tolerance: float, bands: 
     rho[t] = band_reflectance_rgb(pt.rgb[t], W, bs)
     err[t] = band_reflectance_rgb(np.minimum(pt.rgb_error[t], 1.0), W, bs)
     return pt, setup, rho, err
+
+
+def patch_colour(light_81: np.ndarray, material_reflectance_81: np.ndarray, patches: Patches,
+                 pt: PatchTextures | None = None) -> np.ndarray:
+    """Linear sRGB per cd/m^2 of each patch's surface under a light, (N, 3): its material's
+    colour, or with the per-patch lookup its own texture colour (the spectrum luxsim makes of it).
+
+    Parameters
+    ----------
+    light_81 : ndarray (81,)
+        The light's relative SPD.
+    material_reflectance_81 : ndarray (n_materials, 81)
+    patches : Patches
+    pt : PatchTextures, optional
+    """
+    from .spectral import rgb_to_reflectance_81
+    from .tonemap import rgb_per_luminance
+    if not len(material_reflectance_81):
+        return np.ones((patches.n, 3))
+    colour = rgb_per_luminance(light_81, material_reflectance_81)[patches.material_index]
+    if pt is not None and pt.textured.any():
+        t = pt.textured
+        colour[t] = rgb_per_luminance(light_81, rgb_to_reflectance_81(pt.rgb[t]))
+    return colour

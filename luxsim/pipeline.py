@@ -345,7 +345,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                  else {"lookup": "prim"}},
         internals={"patches": patches, "radiosity_lm_m2": sol.radiosity, "direct_lux": ev.E0,
                    "irradiance_lux": incident, "rho": ev.rho, "form_factors": ff, "scene": scene,
-                   "form_factor_halves": prep.form_factor_halves},
+                   "form_factor_halves": prep.form_factor_halves, "patch_textures": prep.patch_textures},
         engineering=engineering,
     )
     apply_requirements(res)  # verdicts per grid (luxsim/requirements.py)

@@ -38,6 +38,7 @@ from .camera import Camera, primary_rays
 from .errors import InputError
 from .error_budget import Z95
 from .luminaires import luminaire_model
+from .patch_textures import patch_colour
 from .raycast import RayCaster, resolve_hits
 from .seeds import stage_rng
 from .shading import barycentric, interpolation_error, vertex_shading
@@ -292,7 +293,7 @@ def render_view(results: "Results", camera: Camera, width: int = 320, height: in
         rho = np.where(incident > 0, B / np.where(incident > 0, incident, 1.0), rho_mat)
         emitted = np.maximum(np.asarray(table["exitance_lm_m2"], dtype=np.float64) - B, 0.0)
         L[hit] = (rho[p] * E[hit] + emitted[p]) / np.pi
-        colour = rgb_per_luminance(Wspd, refl)[patches.material_index] if len(refl) else np.ones((patches.n, 3))
+        colour = patch_colour(Wspd, refl, patches, results.internals.get("patch_textures"))
         rgb[hit] = L[hit, None] * colour[p]
     for j in np.unique(lum_idx[lum_idx >= 0]):  # few luminaires
         lum = scene.luminaires[j]

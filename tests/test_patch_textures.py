@@ -25,7 +25,7 @@ from luxsim.patch_textures import patch_texture_rgb
 from luxsim.mesh import mesh_scene, refine_patches
 from luxsim.usd.read import read_stage
 
-from usdtools import bind, mesh, new_stage
+from usdtools import bind, box_room, mesh, new_stage, rect_light, sensors
 
 H_M = 40.0          # light height, m
 FLUX = 4 * math.pi * H_M ** 2 * 100.0  # 100 lx straight below
@@ -70,9 +70,15 @@ def _material(stage, path, file, space=None):
     return mat
 
 
-def _floor_stage(tmp_path, space=None, uv="vertex", colour=None, with_st=True):
+def _floor_stage(tmp_path, space=None, uv="vertex", colour=None, with_st=True, room=False):
     png = _png(tmp_path / "checker.png", colour=colour)
     st = new_stage(tmp_path / "floor.usda")
+    if room:  # a closed 2 m box, walls and ceiling grey 0.5, a ceiling panel and a sensor grid
+        box_room(st, "/World/Room", (2, 2, 2), rho=0.5)
+        st.RemovePrim("/World/Room/Floor")
+        rect_light(st, "/World/Panel", (1, 1, 1.99), 0.6, 0.6, flux=2000.0)
+        xs = np.linspace(0.25, 1.75, 4)
+        sensors(st, "/World/Grid", [(x, y, 0.8) for x in xs for y in xs])
     m = mesh(st, "/World/Floor", [(0, 0, 0), (2, 0, 0), (2, 2, 0), (0, 2, 0)], [4], [0, 1, 2, 3])
     if with_st:
         quad = [(0, 0), (1, 0), (1, 1), (0, 1)]
@@ -84,10 +90,11 @@ def _floor_stage(tmp_path, space=None, uv="vertex", colour=None, with_st=True):
             pv.Set([Gf.Vec2f(*t) for t in reversed(quad)])
             pv.SetIndices([3, 2, 1, 0])
     bind(m, _material(st, "/World/Looks/Checker", png, space))
-    light = UsdLux.SphereLight.Define(st, "/World/Lamp")
-    light.CreateRadiusAttr(0.0)
-    light.GetPrim().CreateAttribute("luxsim:luminousFlux", Sdf.ValueTypeNames.Float, custom=True).Set(FLUX)
-    UsdGeom.Xformable(light.GetPrim()).AddTranslateOp().Set(Gf.Vec3d(1.0, 1.0, H_M))
+    if not room:
+        light = UsdLux.SphereLight.Define(st, "/World/Lamp")
+        light.CreateRadiusAttr(0.0)
+        light.GetPrim().CreateAttribute("luxsim:luminousFlux", Sdf.ValueTypeNames.Float, custom=True).Set(FLUX)
+        UsdGeom.Xformable(light.GetPrim()).AddTranslateOp().Set(Gf.Vec3d(1.0, 1.0, H_M))
     st.GetRootLayer().Save()
     return str(tmp_path / "floor.usda")
 
@@ -225,3 +232,103 @@ def test_cli_flag_and_patches_csv(tmp_path):
     rows = list(csv.DictReader(open(out / "patches.csv")))
     rho = np.array([float(r["rho"]) for r in rows])
     assert rho.max() == pytest.approx(_srgb(WHITE), rel=1e-5) and rho.min() == pytest.approx(_srgb(BLACK), rel=1e-5)
+
+
+def test_bake_carries_the_per_patch_luminance_and_colour(tmp_path):
+    """The result layer's per-vertex luminance comes from the patch solution: with the lookup,
+    the vertices deep in the white half are rho_w E / pi, those in the black half rho_b E / pi;
+    displayColor follows (the white half brighter)."""
+    from pxr import Usd
+    path = _floor_stage(tmp_path, colour=(220, 90, 40))
+    baked = luxsim.bake(path, tmp_path / "out.usda", quality="draft", patch_edge_m=0.25, adaptive_levels=0,
+                        mesh_error=False, texture_lookup="patch", make_default_grid=False)
+    st = Usd.Stage.Open(str(baked.layer))
+    meshes = [p for p in st.Traverse() if p.GetAttribute("primvars:luxsim:luminance").HasAuthoredValue()]
+    assert len(meshes) == 1
+    m = meshes[0]
+    pts = np.asarray(m.GetAttribute("points").Get(), dtype=np.float64)
+    L = np.asarray(m.GetAttribute("primvars:luxsim:luminance").Get(), dtype=np.float64)
+    col = np.asarray(m.GetAttribute("primvars:displayColor").Get(), dtype=np.float64)
+    left, right = pts[:, 0] < 0.7, pts[:, 0] > 1.3
+    rho_l = baked.results.patch_table["reflectance"][baked.results.patch_table["centroid_m"][:, 0] < 0.75][0]
+    np.testing.assert_allclose(L[left], rho_l * _closed_form_E(pts[left]) / np.pi, rtol=1e-3)
+    np.testing.assert_allclose(L[right], _srgb(BLACK) * _closed_form_E(pts[right]) / np.pi, rtol=1e-3)
+    assert col[left, 0].min() > col[right, 0].max()          # the orange half is brighter
+    assert (col[left, 0] / col[left, 2]).min() > 2.0          # and orange, not grey
+
+
+def test_closed_room_the_patch_reflectances_are_in_the_radiosity_system(tmp_path):
+    """With inter-reflection (the textured floor in a closed grey box): every floor patch reflects
+    its own texture reflectance of what reaches it (B = rho_tex H, H = E0 + F B), the energy
+    balance closes, and the lookup's estimated error is a part of ci95 at the sensors."""
+    res = luxsim.solve(_floor_stage(tmp_path, room=True), quality="draft", texture_lookup="patch",
+                       mesh_error=False, patch_edge_m=0.25, adaptive_levels=0, tolerance=1e-12,
+                       direct_points_per_patch=9)
+    t = res.patch_table
+    B = res.internals["radiosity_lm_m2"].sum(axis=1)
+    H = res.internals["irradiance_lux"].sum(axis=1)
+    floor = t["prim"] == "/World/Floor"
+    c = t["centroid_m"]
+    rho = _expected_rho(res.internals["patches"].corners_m, _srgb(WHITE), _srgb(BLACK))
+    # to the solver's residual (tolerance 1e-12 asked) and float32 texels (1e-7)
+    np.testing.assert_allclose(B[floor], rho[floor] * H[floor], rtol=1e-6)
+    room = np.array([str(x).startswith("/World/Room/") for x in t["prim"]])   # (the panel's opening is black)
+    np.testing.assert_allclose(B[room], 0.5 * H[room], rtol=1e-6)
+    # closed: what the patches absorb, sum A (1 - rho) H with the per-patch rho, is what reached
+    # them directly (the reflected flux is conserved); the residual left is E0's patch averaging
+    # (9 points per patch; 0.5 % with 4) against the counted emission rays
+    bal = res.error["energy_balance"]
+    assert bal["absorbed_lm"] == pytest.approx(bal["direct_on_patches_lm"], rel=1e-9)
+    assert abs(bal["residual"]) < 1e-3
+    g = res.grids[0]
+    part = g.extra["ci95_texture_lux"]
+    assert part.max() > 0 and np.all(g.ci95_lux >= part)
+    # prim mode: the same room, the floor at its mean, gives another answer within the stated error?
+    # (not required: the lookup changes the light's distribution, not only its error)
+    assert (c[floor, 0] < 1).sum() == (c[floor, 0] > 1).sum()
+
+
+def test_parallelogram_patches_use_the_triangle_they_lie_in(tmp_path):
+    """A square quad whose UVs are not affine over it (a trapezoid in st), so the texture
+    coordinate is piecewise linear with a kink on the quad's diagonal.  A ramp texture (value = s
+    between texel centres) makes the patch mean the mean of s over the patch; the reference is
+    a 300 x 300 lattice per patch, each point mapped through the source triangle that contains
+    it (computed here).  Without the partner triangle the patches across the diagonal would be
+    mapped by the first triangle's plane, far off."""
+    from luxsim.texture_sampling import lattice
+    W = 64
+    ramp = np.repeat(((np.arange(W) + 0.5) / W)[None, :, None], 2, axis=0).repeat(3, axis=2)
+    exr = tmp_path / "ramp.exr"
+    out = oiio.ImageOutput.create(str(exr))
+    out.open(str(exr), oiio.ImageSpec(W, 2, 3, oiio.FLOAT))
+    out.write_image(np.ascontiguousarray(ramp, dtype=np.float32))
+    out.close()
+    st = new_stage()
+    q = mesh(st, "/World/Q", [(0, 0, 0), (2, 0, 0), (2, 2, 0), (0, 2, 0)], [4], [0, 1, 2, 3])
+    uv = np.array([(0.1, 0.0), (0.9, 0.0), (0.6, 1.0), (0.3, 1.0)])
+    pv = UsdGeom.PrimvarsAPI(q).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex")
+    pv.Set([Gf.Vec2f(*t) for t in uv])
+    bind(q, _material(st, "/World/Looks/Ramp", exr, "raw"))
+    sc = read_stage(st)
+    p = mesh_scene(sc, 0.5)
+    assert p.surface_partner is not None and (p.surface_partner >= 0).all()
+    got = patch_texture_rgb(sc, p)
+    # reference: which USD triangle each point is in (the reader splits the square on 0-2)
+    P = np.array([(0, 0), (2, 0), (2, 2), (0, 2)], float)
+    tris = [(0, 1, 2), (0, 2, 3)]
+    bc = lattice(300)
+    c = p.corners_m[:, :, :2]
+    pts = c[:, None, 0] + bc[None, :, 0, None] * (c[:, None, 1] - c[:, None, 0]) + bc[None, :, 1, None] * (c[:, None, 2] - c[:, None, 0])
+    s_ref = np.zeros(pts.shape[:2])
+    for a, b, d in tris:  # two triangles
+        T = np.stack([P[b] - P[a], P[d] - P[a]], axis=1)
+        l = np.linalg.solve(T, (pts - P[a]).reshape(-1, 2).T).T.reshape(pts.shape)
+        inside = (l >= -1e-12).all(axis=-1) & (l.sum(axis=-1) <= 1 + 1e-12)
+        s_val = uv[a, 0] + l[..., 0] * (uv[b, 0] - uv[a, 0]) + l[..., 1] * (uv[d, 0] - uv[a, 0])
+        s_ref = np.where(inside, s_val, s_ref)
+    ref = s_ref.mean(axis=1)
+    err = np.abs(got.rgb[:, 0] - ref)
+    across = np.abs(err) > 0  # all patches compared; the kink costs the lattice little
+    assert across.any()
+    assert err.max() < 2e-3
+    assert np.all(err <= got.rgb_error[:, 0] + 2e-4)  # the stated estimate covers it (+ the reference's own error)

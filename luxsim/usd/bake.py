@@ -39,9 +39,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from ..patch_textures import patch_colour
 from ..shading import vertex_shading
 from ..spectral import spectral_setup
-from ..tonemap import log_average, rgb_per_luminance, tone_map
+from ..tonemap import log_average, tone_map
 
 if TYPE_CHECKING:
     from ..results import Results
@@ -71,9 +72,7 @@ def _patch_colour(results: "Results") -> np.ndarray:
     """Linear sRGB per cd/m^2 of each patch's material under the scene's light, (N, 3)."""
     scene, patches = results.internals["scene"], results.internals["patches"]
     _setup, W, refl = spectral_setup(scene, 0.01, bands=1, return_inputs=True)
-    if not len(refl):
-        return np.ones((patches.n, 3))
-    return rgb_per_luminance(W, refl)[patches.material_index]
+    return patch_colour(W, refl, patches, results.internals.get("patch_textures"))  # per patch when textured
 
 
 def _float_primvar(api, name: str, values: np.ndarray, units: str, Sdf, UsdGeom, Vt):
