@@ -25,6 +25,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--serial", action="store_true", help="no Dask: one stage after another in this process")
     p.add_argument("--no-mesh-error", action="store_false", dest="mesh_error",
                    help="skip the coarser second solve (patch-size error left out of ci95)")
+    p.add_argument("--texture-lookup", default="prim", choices=("prim", "patch"), dest="texture_lookup",
+                   help="textured diffuse colours as each prim's mean (prim, default) or per patch (patch)")
     return p
 
 
@@ -51,7 +53,8 @@ def run(args) -> int:
         print(line, file=sys.stderr if rec["error"] else sys.stdout, flush=True)
 
     rep = run_batch(args.stages, args.out, quality=args.quality, seed=args.seed, scheduler=args.scheduler,
-                    serial=args.serial, n_workers=args.workers, options={"mesh_error": args.mesh_error},
+                    serial=args.serial, n_workers=args.workers, options={"mesh_error": args.mesh_error,
+                                                                 "texture_lookup": args.texture_lookup},
                     on_done=on_done)
     c = rep["counts"]
     print(f"batch: {c['ok']} solved, {c['bad input']} bad input, {c['failed']} failed of {n} stages "

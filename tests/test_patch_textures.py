@@ -212,10 +212,20 @@ def test_adaptive_children_get_their_own_footprint(tmp_path):
     assert np.ptp(got[n_keep:].reshape(-1, 4), axis=1).max() > 1e-3  # the children differ
 
 
-def test_no_st_falls_back_to_the_prim_mean_with_a_warning_naming_the_prim(tmp_path):
-    res = _solve(_floor_stage(tmp_path, with_st=False), "patch")
-    assert any(w.startswith("/World/Floor: per-patch texture lookup not possible") for w in res.warnings)
+@pytest.mark.parametrize("case", ["no st", "wrap"])
+def test_fallback_to_the_prim_mean_with_a_warning_naming_the_prim(tmp_path, case):
+    path = _floor_stage(tmp_path, with_st=case != "no st")
+    if case == "wrap":  # a wrap mode luxsim does not support
+        from pxr import Usd
+        st = Usd.Stage.Open(path)
+        UsdShade.Shader.Get(st, "/World/Looks/Checker/Tex").GetInput("wrapS").Set("useMetadata")
+        st.Save()
+    res = _solve(path, "patch")
+    msg = [w for w in res.warnings if w.startswith("/World/Floor: per-patch texture lookup not possible")]
+    assert len(msg) == 1 and ("no primvars:st" if case == "no st" else "'useMetadata'") in msg[0]
     assert res.patches["texture_lookup"]["textured_patches"] == 0
+    L = res.patch_table["luminance_cd_m2"]
+    assert np.ptp(L / _closed_form_E(res.patch_table["centroid_m"])) < 1e-9  # one reflectance: the mean
 
 
 def test_bad_texture_lookup_is_an_input_error(tmp_path):
