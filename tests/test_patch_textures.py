@@ -342,3 +342,15 @@ def test_parallelogram_patches_use_the_triangle_they_lie_in(tmp_path):
     assert across.any()
     assert err.max() < 2e-3
     assert np.all(err <= got.rgb_error[:, 0] + 2e-4)  # the stated estimate covers it (+ the reference's own error)
+
+
+def test_other_material_reflectances_keep_the_texture_pattern(tmp_path):
+    """PreparedScene.evaluate with other reflectances (the calibration's path): a textured patch is
+    its texture value times the material's new / original reflectance."""
+    prep = luxsim.prepare(_floor_stage(tmp_path), quality="draft", patch_edge_m=0.25, adaptive_levels=0,
+                          make_default_grid=False, texture_lookup="patch")
+    base = prep.evaluate().rho[:, 0]
+    half = prep.evaluate(reflectance_81=0.5 * prep.reflectance_81).rho[:, 0]
+    t = prep.patch_textures.textured
+    assert t.sum() == 128 and np.ptp(base[t]) > 0.7
+    np.testing.assert_allclose(half[t], 0.5 * base[t], rtol=1e-12)
