@@ -85,6 +85,9 @@ def _floor_stage(tmp_path, space=None, uv="vertex", colour=None, with_st=True, r
         if uv == "vertex":
             pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex")
             pv.Set([Gf.Vec2f(*t) for t in quad])
+        elif uv == "uniform":  # one st per face: the whole quad reads the texture at (0.25, 0.5)
+            pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "uniform")
+            pv.Set([Gf.Vec2f(0.25, 0.5)])
         else:  # faceVarying, indexed
             pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "faceVarying")
             pv.Set([Gf.Vec2f(*t) for t in reversed(quad)])
@@ -354,3 +357,10 @@ def test_other_material_reflectances_keep_the_texture_pattern(tmp_path):
     t = prep.patch_textures.textured
     assert t.sum() == 128 and np.ptp(base[t]) > 0.7
     np.testing.assert_allclose(half[t], 0.5 * base[t], rtol=1e-12)
+
+
+def test_uniform_texture_coordinates(tmp_path):
+    sc = read_stage(_floor_stage(tmp_path, uv="uniform"))
+    pt = patch_texture_rgb(sc, mesh_scene(sc, 0.25))
+    assert pt.textured.all()
+    np.testing.assert_allclose(pt.rgb, _srgb(WHITE), rtol=1e-6)

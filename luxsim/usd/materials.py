@@ -18,7 +18,9 @@ An input's value is followed through connections and node-graph interfaces
 MaterialX ``ND_image_color3`` / ``ND_image_color4`` / ``ND_tiledimage_color3`` (``file`` with its
 ``colorSpace`` metadata, ``uaddressmode`` / ``vaddressmode``).  The texture becomes the
 area-weighted mean linear reflectance over each prim that uses it (through the prim's UVs; the
-image mean where the prim has none): :mod:`luxsim.usd.textures`.  The asset path is resolved
+image mean where the prim has none): :mod:`luxsim.usd.textures`; with ``--texture-lookup patch``
+the texture itself (one texture, as an affine map: :class:`luxsim.scene.MaterialTexture`) is kept
+for the per-patch lookup (:mod:`luxsim.patch_textures`).  The asset path is resolved
 relative to the layer that authored it; a missing file is an InputError naming the material and
 the path.  Anything else -- another surface shader, a procedural node, a UDIM set -- falls back
 (grey 0.5 for an unknown shader, the texture's ``fallback`` for an unusable texture) with a
