@@ -73,7 +73,7 @@ class Material:
     lookup falls back to the mean and warns with this."""
 
 
-@dataclass
+@dataclass(eq=False)
 class MaterialTexture:
     """A diffuse-colour texture as the per-patch lookup needs it: linear RGB
     ``rgb(st) = scale * T(st) + bias`` with T bilinear in the texels

@@ -156,7 +156,11 @@ def flip_prims(scene: Scene, prims: list[str]) -> Scene:
     sel = np.isin(s.prim_index, idx)
     tri = s.triangles.copy()
     tri[sel] = tri[sel][:, ::-1]
-    return dataclasses.replace(scene, surfaces=dataclasses.replace(s, triangles=tri),
+    uv = None
+    if s.uv is not None:  # corner texture coordinates follow their corners
+        uv = s.uv.copy()
+        uv[sel] = uv[sel][:, ::-1]
+    return dataclasses.replace(scene, surfaces=dataclasses.replace(s, triangles=tri, uv=uv),
                                warnings=list(scene.warnings) + [f"--flip-inverted: reversed the front side of "
                                                                 f"{len(prims)} prim(s): {_names(prims)}"])
 
