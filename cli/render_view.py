@@ -1,7 +1,7 @@
 """``luxsim render SCENE [--camera PRIM] -o view.exr``: solve a stage and ray-trace a view of the
 solution (:mod:`luxsim.view`): a float EXR with named channels (R, G, B and luminance in cd/m^2,
-illuminance and its stated error in lx) and a tone-mapped sRGB PNG beside it.  Takes every solve
-flag of ``luxsim solve``.
+illuminance and its stated error in lx), a tone-mapped sRGB PNG and the manifest ``<name>.json``
+beside it, moved in together as one set (docs/output-set.md).  Takes every solve flag of ``luxsim solve``.
 
 Exit status: 0 written, 2 bad input (one line naming the file, prim or flag).
 """
@@ -41,12 +41,13 @@ def run(args) -> int:
     from luxsim.camera import default_camera
     from luxsim.examples import example_path
     from luxsim.usd.camera import read_camera, stage_cameras
-    from luxsim.view import render_view
+    from luxsim.view import check_view_path, render_view
 
     from .solve_args import read_options_from, solve_options
     from .progress import StageProgress
 
     scene_path = args.scene or str(example_path("office"))
+    check_view_path(args.out)  # before any work
     camera_path = args.camera
     if camera_path is None:
         found = stage_cameras(scene_path)
@@ -66,7 +67,8 @@ def run(args) -> int:
         bar.close(clear=True)
         raise
     bar.close()
-    paths = img.write(args.out)
+    paths = img.write(args.out, {"scene": str(res.scene), "quality": res.quality["name"], "seed": res.seed,
+                                 "luxsim_version": res.luxsim_version})
     H, W = img.shape
     surf = img.patch >= 0
     print(f"scene: {res.scene}")
@@ -76,6 +78,7 @@ def run(args) -> int:
         print(f"surfaces seen: illuminance {e.min():.0f} .. {e.max():.0f} lx (median {np.median(e):.0f}); stated "
               f"error median {np.median(de):.1f} lx, 95th percentile {np.percentile(de, 95):.1f} lx")
     print(f"note: {img.note}")
-    print(f"wrote {paths['exr']} (channels R G B luminance [cd/m^2], illuminance illuminance_error [lx]), {paths['png']}")
+    print(f"wrote {paths['exr']} (channels R G B luminance [cd/m^2], illuminance illuminance_error [lx]), {paths['png']}, "
+          f"{paths['manifest']}")
     return 0
 

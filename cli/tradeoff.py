@@ -45,7 +45,8 @@ def run(args) -> int:
     from .progress import StageProgress
 
     check_inputs(args.scene, args.presets, args.reference, args.tolerance, args.runs, args.seed)
-    check_output_dir(args.out)
+    from luxsim.tradeoff import LEGACY, MANIFEST
+    check_output_dir(args.out, replaceable=True, manifest=MANIFEST, legacy=LEGACY)
     out = Path(args.out)
     bar = StageProgress(enabled=not args.quiet, log_stages=args.progress)
     try:

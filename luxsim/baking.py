@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .output_set import new_run_id
 from .pipeline import solve
 from .results import USD_SUFFIXES, Results
 from .usd.bake import check_result_paths, write_result_layer
@@ -72,4 +73,5 @@ def bake(stage_path: str | os.PathLike, out_path: str | os.PathLike, quality: st
     check_result_paths(src, Path(out_path))  # before the solve, not after
     scene = read_stage(src, purposes=tuple(purposes), variants=tuple(variants), time=time)
     res = solve(scene, quality=quality, seed=seed, **solve_options)
+    res.run_id = new_run_id()  # a one-file set: the id is in the layer's customLayerData.luxsim.run_id
     return Baked(layer=write_result_layer(res, src, out_path), results=res)

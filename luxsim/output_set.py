@@ -36,14 +36,16 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["OutputSet", "new_run_id", "check_replaceable", "recover", "sha256_file", "verify_set",
-           "MANIFEST", "LEGACY_PATTERNS"]
+__all__ = ["OutputSet", "FileSet", "new_run_id", "check_replaceable", "check_writable", "recover", "sha256_file",
+           "verify_set", "verify_files", "recover_files", "MANIFEST", "LEGACY_PATTERNS", "TEMP_PATTERNS"]
 
 #: The manifest of a solve's set: lists the other files with their hashes.
 MANIFEST = "results.json"
 #: Names luxsim wrote before sets had a manifest (so an old output folder is still "ours").
 LEGACY_PATTERNS = ("results.json", "sensors.csv", "patches.csv", "luxmap_*.png", "luxsim_results.usda",
-                   ".*.tmp*", ".luxmap_*", ".luxsim_results.*")
+                   "report.html", ".*.tmp*", ".luxmap_*", ".luxsim_results.*")
+#: Temporary names of luxsim's earlier one-file-at-a-time writers (always luxsim's own).
+TEMP_PATTERNS = (".*.tmp*", ".*.tmp.png")
 #: Test hook: seconds to sleep before each file and before the swap (the SIGTERM test).
 DELAY_ENV = "LUXSIM_TEST_WRITE_DELAY_S"
 
@@ -91,7 +93,7 @@ def _siblings(final: Path) -> list[tuple[Path, str, str, int]]:
     return out
 
 
-def recover(out_dir: str | os.PathLike) -> None:
+def recover(out_dir: str | os.PathLike, manifest: str = MANIFEST) -> None:
     """Clean up after runs that were killed without cleaning (SIGKILL, power loss of the process).
 
     A dead run's staging folder is removed (the output folder still has the previous set), except
@@ -103,7 +105,7 @@ def recover(out_dir: str | os.PathLike) -> None:
     if not final.exists():
         olds = {rid for _, kind, rid in dead if kind == "old"}
         for p, kind, rid in dead:
-            if kind == "tmp" and rid in olds and (p / MANIFEST).is_file():
+            if kind == "tmp" and rid in olds and (p / manifest).is_file():
                 os.rename(p, final)
                 break
         else:
@@ -116,9 +118,9 @@ def recover(out_dir: str | os.PathLike) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
-def _set_names(final: Path) -> set[str] | None:
+def _set_names(final: Path, manifest: str = MANIFEST) -> set[str] | None:
     """Top-level names of the luxsim set in ``final`` (from its manifest), None without one."""
-    m = final / MANIFEST
+    m = final / manifest
     if not m.is_file():
         return None
     try:
@@ -127,18 +129,52 @@ def _set_names(final: Path) -> set[str] | None:
         return None
     if not isinstance(files, list):
         return None
-    names = {MANIFEST}
+    names = {manifest}
     for f in files:
         if isinstance(f, dict) and isinstance(f.get("name"), str):
             names.add(f["name"].split("/", 1)[0])
     return names
 
 
-def check_replaceable(out_dir: str | os.PathLike, flag: str = "--out") -> None:
+def check_writable(out: str | os.PathLike, flag: str = "--out", folder: bool = True) -> None:
+    """Fail unless ``out`` can become a writable folder (``folder``) or file; nothing is created.
+
+    Raises
+    ------
+    InputError
+        Naming ``out`` and ``flag``: it exists with the wrong kind, or neither it nor its nearest
+        existing parent is a writable folder.
+    """
+    p = Path(out).absolute()
+    if folder and p.exists() and not p.is_dir():
+        raise InputError(str(out), f"{flag} exists and is not a folder")
+    if not folder and p.is_dir():
+        raise InputError(str(out), f"{flag} is a folder, not a file name")
+    parent = p.parent  # the staging folder goes beside ``out``
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(str(out), f"{flag} cannot be created or written ({parent} is not a writable folder)")
+
+
+def check_replaceable(out_dir: str | os.PathLike, flag: str = "--out", manifest: str = MANIFEST,
+                      legacy: tuple[str, ...] | None = None) -> None:
     """Fail unless ``out_dir`` is absent, empty or holds only a luxsim output set.
 
     The whole folder is replaced by the new set, so anything else in it would be lost; and the
     folder must not be (or contain) the current working folder.
+
+    Parameters
+    ----------
+    out_dir : path
+    flag : str
+        The command-line flag named in the error.
+    manifest : str
+        The manifest's file name of this command's sets (``results.json``, ``report.json``, ...):
+        the names it lists are the previous set's.
+    legacy : tuple of str, optional
+        fnmatch patterns of names the command wrote before it wrote sets (also "ours");
+        default :data:`LEGACY_PATTERNS` for ``results.json``, else :data:`TEMP_PATTERNS`.
 
     Raises
     ------
@@ -154,9 +190,11 @@ def check_replaceable(out_dir: str | os.PathLike, flag: str = "--out") -> None:
     if cwd == final or final in cwd.parents:
         raise InputError(flag, f"{out_dir} is (or contains) the current folder; luxsim replaces the output folder "
                                f"as a whole: choose a new or empty folder")
-    ours = _set_names(final) or set()
+    if legacy is None:
+        legacy = LEGACY_PATTERNS if manifest == MANIFEST else TEMP_PATTERNS
+    ours = _set_names(final, manifest) or set()
     foreign = sorted(p.name for p in final.iterdir()
-                     if p.name not in ours and not any(fnmatch(p.name, pat) for pat in LEGACY_PATTERNS))
+                     if p.name not in ours and not any(fnmatch(p.name, pat) for pat in legacy))
     if foreign:
         shown = ", ".join(foreign[:3]) + (" ..." if len(foreign) > 3 else "")
         raise InputError(flag, f"{out_dir} holds {len(foreign)} entr{'y' if len(foreign) == 1 else 'ies'} that "
@@ -220,16 +258,23 @@ class OutputSet:
         ``<out_dir>.tmp-<run_id>``, beside it (same file system, so the swap is a rename).
     """
 
-    def __init__(self, out_dir: str | os.PathLike, run_id: str | None = None, flag: str = "--out") -> None:
+    def __init__(self, out_dir: str | os.PathLike, run_id: str | None = None, flag: str = "--out",
+                 manifest: str = MANIFEST, legacy: tuple[str, ...] | None = None) -> None:
         self.run_id = run_id or new_run_id()
         if not _RUN_ID.match(self.run_id):
             raise ValueError(f"run id {self.run_id!r} does not look like new_run_id()")
+        # the staging folder's own id names this process (recover() tells live runs from dead
+        # ones by it), also when the set carries an earlier run's id (luxsim report DIR)
+        self.stage_id = self.run_id if run_id is None else new_run_id()
+        self.manifest = manifest
+        self.legacy = legacy
+        self.flag = flag
         self.out_dir = str(out_dir)
         self.final = Path(os.path.realpath(out_dir))
-        check_replaceable(out_dir, flag)
+        check_replaceable(out_dir, flag, manifest, legacy)
         self.final.parent.mkdir(parents=True, exist_ok=True)
-        recover(self.final)
-        self.staging = self.final.parent / f"{self.final.name}.tmp-{self.run_id}"
+        recover(self.final, manifest)
+        self.staging = self.final.parent / f"{self.final.name}.tmp-{self.stage_id}"
         self.staging.mkdir()
         self.names: list[str] = []
         self.committed = False
@@ -242,7 +287,7 @@ class OutputSet:
 
     def _target(self, name: str) -> Path:
         parts = Path(name).parts
-        if not parts or Path(name).is_absolute() or ".." in parts or name == MANIFEST:
+        if not parts or Path(name).is_absolute() or ".." in parts or name == self.manifest:
             raise ValueError(f"bad output-set file name {name!r}")
         p = self.staging / name
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -280,21 +325,25 @@ class OutputSet:
         return [{"name": n, "sha256": sha256_file(self.staging / n), "bytes": (self.staging / n).stat().st_size}
                 for n in self.names]
 
-    def commit(self, manifest: dict, name: str = MANIFEST) -> dict[str, Path]:
+    def commit(self, manifest: dict, name: str | None = None) -> dict[str, Path]:
         """Write the manifest (with ``run_id`` and ``files``) and move the set into place.
 
         Parameters
         ----------
         manifest : dict
             JSON-able; ``run_id`` and ``files`` are set here.
-        name : str
-            File name of the manifest (default ``results.json``).
+        name : str, optional
+            File name of the manifest; must be the set's (default: the ``manifest`` given to the
+            constructor, ``results.json`` unless told otherwise).
 
         Returns
         -------
         dict
             File name -> its final path, the manifest first.
         """
+        name = name or self.manifest
+        if name != self.manifest:
+            raise ValueError(f"manifest {name!r} is not the set's ({self.manifest!r})")
         manifest = dict(manifest)
         manifest["run_id"] = self.run_id
         manifest["files"] = self.file_table()
@@ -302,19 +351,22 @@ class OutputSet:
         with open(self.staging / name, "w", encoding="utf-8", newline="") as f:
             f.write(json.dumps(manifest, indent=1))
         _delay()
-        check_replaceable(self.out_dir)  # nothing foreign appeared meanwhile
+        check_replaceable(self.out_dir, self.flag, self.manifest, self.legacy)  # nothing foreign appeared meanwhile
+        self._swap()
+        return {name: self.final / name, **{n: self.final / n for n in self.names}}
+
+    def _swap(self) -> None:
         with _signals_blocked():  # the swap and the removal of the old set are not interrupted
             if not self.final.exists():
                 os.rename(self.staging, self.final)
             elif _exchange(self.staging, self.final):
                 shutil.rmtree(self.staging)  # now holds the previous set
             else:
-                old = self.final.parent / f"{self.final.name}.old-{self.run_id}"
+                old = self.final.parent / f"{self.final.name}.old-{self.stage_id}"
                 os.rename(self.final, old)
                 os.rename(self.staging, self.final)
                 shutil.rmtree(old)
             self.committed = True
-        return {name: self.final / name, **{n: self.final / n for n in self.names}}
 
     def abort(self) -> None:
         """Remove the staging folder (the output folder keeps the previous set)."""
@@ -353,4 +405,142 @@ def verify_set(out_dir: str | os.PathLike, manifest: str = MANIFEST) -> str:
     left = [str(p) for p, *_ in _siblings(final)]
     if left:
         raise InputError(str(final), f"temporary folders left beside it: {left}")
+    return m["run_id"]
+
+
+#: Marker a :class:`FileSet` writes into its staging folder just before it moves the files in.
+_COMMITTING = ".committing"
+
+
+def _file_stagings(folder: Path, manifest: str) -> list[tuple[Path, int]]:
+    """Staging folders ``.<manifest>.tmp-<id>`` of :class:`FileSet` runs in ``folder``: (path, pid)."""
+    out = []
+    if not folder.is_dir():
+        return out
+    prefix = f".{manifest}.tmp-"
+    for p in folder.iterdir():
+        if p.name.startswith(prefix) and p.is_dir():
+            rid = p.name[len(prefix):]
+            if _RUN_ID.match(rid):
+                out.append((p, int(rid.split("-")[1])))
+    return out
+
+
+def _move_in(staging: Path, folder: Path, manifest: str) -> None:
+    """Move every file of a committing :class:`FileSet` staging folder into ``folder``, the manifest last."""
+    names = sorted(n for n in os.listdir(staging) if n not in (manifest, _COMMITTING))
+    for n in names + ([manifest] if (staging / manifest).exists() else []):
+        os.replace(staging / n, folder / n)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def recover_files(folder: str | os.PathLike, manifest: str) -> None:
+    """:func:`recover` for :class:`FileSet`: a dead run's staging folder is removed, or, when it
+    was killed (SIGKILL) while moving its files in, its remaining files are moved in (roll forward)."""
+    folder = Path(os.path.realpath(folder))
+    for p, pid in _file_stagings(folder, manifest):
+        if _pid_alive(pid):
+            continue
+        if (p / _COMMITTING).exists():
+            _move_in(p, folder, manifest)
+        shutil.rmtree(p, ignore_errors=True)
+
+
+class FileSet(OutputSet):
+    """One run's files beside each other in a folder the run does not own (``luxsim render -o
+    view.exr``: ``view.exr``, ``view.png`` and the manifest ``view.json``).
+
+    The folder is the user's (it may be the current one and hold anything), so it cannot be
+    swapped as a whole.  The files are staged in ``<folder>/.<manifest>.tmp-<id>/`` and moved in
+    by one rename each, the manifest last, with SIGTERM and SIGINT blocked until the last one
+    (microseconds); a file the previous manifest listed and the new set lacks is removed if it is
+    unchanged.  A run killed by SIGKILL while moving leaves a marker that makes the next run finish
+    the move (:func:`recover_files`).  See ``docs/output-set.md``.
+
+    Parameters
+    ----------
+    manifest_path : path
+        The manifest, e.g. ``view.json``; its folder must exist.
+    run_id, flag
+        As for :class:`OutputSet`.
+    """
+
+    def __init__(self, manifest_path: str | os.PathLike, run_id: str | None = None, flag: str = "--out") -> None:
+        self.run_id = run_id or new_run_id()
+        if not _RUN_ID.match(self.run_id):
+            raise ValueError(f"run id {self.run_id!r} does not look like new_run_id()")
+        self.stage_id = self.run_id if run_id is None else new_run_id()
+        p = Path(manifest_path)
+        self.manifest = p.name
+        self.flag = flag
+        self.legacy = None
+        self.out_dir = str(p.parent)
+        self.final = Path(os.path.realpath(p.parent))
+        if not self.final.is_dir():
+            raise InputError(str(manifest_path), f"{flag}: folder {p.parent} does not exist")
+        recover_files(self.final, self.manifest)
+        self.staging = self.final / f".{self.manifest}.tmp-{self.stage_id}"
+        self.staging.mkdir()
+        self.names = []
+        self.committed = False
+
+    def _target(self, name: str) -> Path:
+        if Path(name).name != name or name in (self.manifest, _COMMITTING, "", ".", ".."):
+            raise ValueError(f"bad file-set file name {name!r}")
+        return self.staging / name
+
+    def commit(self, manifest: dict, name: str | None = None) -> dict[str, Path]:
+        """Write the manifest (with ``run_id`` and ``files``) and move every file into place."""
+        if name not in (None, self.manifest):
+            raise ValueError(f"manifest {name!r} is not the set's ({self.manifest!r})")
+        manifest = dict(manifest)
+        manifest["run_id"] = self.run_id
+        manifest["files"] = self.file_table()
+        _delay()
+        with open(self.staging / self.manifest, "w", encoding="utf-8", newline="") as f:
+            f.write(json.dumps(manifest, indent=1))
+        _delay()
+        previous = self._previous_files()
+        with _signals_blocked():
+            (self.staging / _COMMITTING).touch()
+            _move_in(self.staging, self.final, self.manifest)
+            for n, digest in previous.items():  # the previous set's files this one does not have
+                p = self.final / n
+                if n not in self.names and p.is_file() and sha256_file(p) == digest:
+                    p.unlink()
+            self.committed = True
+        return {self.manifest: self.final / self.manifest, **{n: self.final / n for n in self.names}}
+
+    def _previous_files(self) -> dict[str, str]:
+        try:
+            m = json.loads((self.final / self.manifest).read_text(encoding="utf-8"))
+            return {f["name"]: f["sha256"] for f in m["files"]
+                    if isinstance(f.get("name"), str) and Path(f["name"]).name == f["name"]}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return {}
+
+
+def verify_files(manifest_path: str | os.PathLike) -> str:
+    """Check a :class:`FileSet`: every listed file present with its hash, no staging folder left.
+
+    Returns
+    -------
+    str
+        The run id.
+
+    Raises
+    ------
+    InputError
+        A listed file is missing or differs, or a staging folder is left beside it.
+    """
+    p = Path(manifest_path)
+    folder = Path(os.path.realpath(p.parent))
+    m = json.loads(p.read_text(encoding="utf-8"))
+    for f in m["files"]:
+        q = folder / f["name"]
+        if not q.is_file() or sha256_file(q) != f["sha256"]:
+            raise InputError(str(q), f"not the file of run {m['run_id']} (missing or its SHA-256 differs)")
+    left = [str(s) for s, _ in _file_stagings(folder, p.name)]
+    if left:
+        raise InputError(str(folder), f"temporary folders left beside it: {left}")
     return m["run_id"]

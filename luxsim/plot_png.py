@@ -170,7 +170,7 @@ def loglog_chart(points: Sequence[ChartPoint], *, title: str, xlabel: str, ylabe
     return np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(height, width, 3)
 
 
-def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
+def write_png(path: str | os.PathLike, image: np.ndarray, description: str = "") -> Path:
     """Write an RGB float image (values in [0, 1]) as an 8-bit PNG, atomically.
 
     The image goes to a temporary name in the target folder first and is renamed into place,
@@ -182,6 +182,8 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
         Target ``.png`` file; its folder must exist.
     image : numpy.ndarray
         Shape (height, width, 3).
+    description : str, optional
+        The PNG's ``ImageDescription`` text chunk (luxsim writes ``luxsim run <run id>: ...``).
 
     Returns
     -------
@@ -199,7 +201,10 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     img = np.clip(np.asarray(image) * 255 + 0.5, 0, 255).astype(np.uint8)
     try:
         out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), oiio.ImageSpec(img.shape[1], img.shape[0], 3, oiio.UINT8)):
+        spec = oiio.ImageSpec(img.shape[1], img.shape[0], 3, oiio.UINT8)
+        if description:
+            spec.attribute("ImageDescription", description)
+        if out is None or not out.open(str(tmp), spec):
             raise OSError(f"{path}: cannot create image: {oiio.geterror()}")
         ok = out.write_image(img)
         out.close()

@@ -19,7 +19,6 @@ forms and other codes).
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import queue
@@ -37,7 +36,7 @@ from ._version import __version__
 from .errors import InputError
 from .plot_png import ChartPoint, loglog_chart, write_png
 from .quality import PRESETS
-from .results import atomic_write_text
+from .output_set import OutputSet
 
 __all__ = ["TradeoffRow", "TradeoffResult", "run_tradeoff", "check_inputs", "recommend", "JSON_SCHEMA",
            "REFERENCE_SEED_OFFSET", "FLOOR_REL"]
@@ -187,25 +186,32 @@ class TradeoffResult:
                             x_format=lambda v: f"{v:g} s", y_format=_pct, width=width, height=height)
 
     def write(self, out_dir: str | os.PathLike) -> dict[str, Path]:
-        """Write ``tradeoff.json`` and ``tradeoff.png`` into ``out_dir`` (created), atomically.
+        """Write ``tradeoff.json`` and ``tradeoff.png`` into ``out_dir`` as one output set.
+
+        ``tradeoff.json`` is the set's manifest (``run_id``, ``files`` with SHA-256,
+        :mod:`luxsim.output_set`); the PNG carries the run id in its ``ImageDescription``.
 
         Parameters
         ----------
         out_dir : str or os.PathLike
-            Output folder; existing files of those names are replaced.
+            Output folder: absent, empty or holding a previous tradeoff set (replaced as a whole).
 
         Returns
         -------
         dict
             ``{"json": path, "png": path}``.
         """
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        paths = {"json": out / "tradeoff.json", "png": out / "tradeoff.png"}
-        atomic_write_text(paths["json"], json.dumps(self.to_dict(), indent=1) + "\n")
-        write_png(paths["png"], self.chart())
-        return paths
+        with OutputSet(out_dir, manifest=MANIFEST, legacy=LEGACY) as out:
+            write_png(out.path("tradeoff.png"), self.chart(),
+                      description=f"luxsim run {out.run_id}: {Path(self.scene).name} error vs time of the presets")
+            png = out.add_written("tradeoff.png")
+            final = out.commit(self.to_dict())
+        return {"json": final[MANIFEST], "png": png}
 
+
+#: The manifest of a tradeoff output set, and the names tradeoff wrote before its outputs were sets.
+MANIFEST = "tradeoff.json"
+LEGACY = ("tradeoff.json", "tradeoff.png", ".*.tmp*", ".*.tmp.png")
 
 UNITS = {"wall_s": "s", "peak_rss_mib": "MiB (2^20 bytes)",
          "max_error_rel": "relative (0.01 = 1 %)", "mean_error_rel": "relative", "ci95_median_rel": "relative",
@@ -234,7 +240,9 @@ JSON_SCHEMA: dict = _object({
     "reference_wall_s": _NUM, "reference_peak_rss_mib": _NUM, "reference_patches": _INT,
     "sensors_compared": {"type": "integer", "minimum": 1}, "sensors_skipped": {"type": "integer", "minimum": 0},
     "note": _STR, "units": {"type": "object", "additionalProperties": _STR}, "luxsim_version": _STR,
+    "run_id": _STR, "files": {"type": "array", "items": _object({"name": _STR, "sha256": _STR, "bytes": _INT})},
 })
+JSON_SCHEMA["required"] = [k for k in JSON_SCHEMA["required"] if k not in ("run_id", "files")]  # only in the file
 
 
 def _pct(v: float) -> str:

@@ -27,7 +27,6 @@ both *sampled*.  It leaves out the patch-size (discretisation) error of the patc
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -48,7 +47,7 @@ from .transport.direct import direct_illuminance
 if TYPE_CHECKING:
     from .results import Results
 
-__all__ = ["ViewImage", "render_view", "patch_indirect_sigma", "CHANNELS", "INTERPOLATIONS"]
+__all__ = ["ViewImage", "render_view", "check_view_path", "patch_indirect_sigma", "CHANNELS", "INTERPOLATIONS"]
 
 #: EXR channels, in order, and their units.
 CHANNELS = {"R": "cd/m^2 (linear sRGB, Y = luminance)", "G": "cd/m^2", "B": "cd/m^2",
@@ -98,54 +97,97 @@ class ViewImage:
         scale = np.where(L > 0, Ld / np.where(L > 0, L, 1.0), 0.0)
         return srgb_encode(self.rgb * scale[..., None])
 
-    def write(self, exr_path: str | os.PathLike) -> dict[str, Path]:
-        """Write the float EXR (channels :data:`CHANNELS`) and the tone-mapped sRGB PNG beside it.
+    def write(self, exr_path: str | os.PathLike, manifest: dict | None = None) -> dict[str, Path]:
+        """Write the float EXR (channels :data:`CHANNELS`), the tone-mapped sRGB PNG and the
+        manifest ``<name>.json`` beside it, as one set (:class:`luxsim.output_set.FileSet`).
 
-        Both are written under a temporary name and renamed into place.
+        The three files are staged in a hidden folder beside the EXR and moved in together
+        (SIGTERM held until all are in); the manifest lists the EXR and the PNG with their SHA-256
+        and the run id, which the EXR carries as ``luxsim:run_id`` and both images in their
+        ``ImageDescription``.
+
+        Parameters
+        ----------
+        exr_path : path
+            ``<name>.exr``; its folder must exist.
+        manifest : dict, optional
+            More manifest fields (the CLI adds the scene and the solve settings).
 
         Returns
         -------
         dict
-            ``{"exr": path, "png": path}`` (the PNG has the EXR's name with ``.png``).
+            ``{"exr": path, "png": path, "manifest": path}`` (``<name>.png``, ``<name>.json``).
         """
         import OpenImageIO as oiio
 
+        from .output_set import FileSet
+
         exr = Path(exr_path)
-        if exr.suffix.lower() != ".exr":
-            raise InputError(str(exr), "the view is written as OpenEXR: give a .exr file name")
-        if not exr.parent.is_dir():
-            raise InputError(str(exr), f"folder {exr.parent} does not exist")
-        png = exr.with_suffix(".png")
+        check_view_path(exr)
+        png, js = exr.with_suffix(".png"), exr.with_suffix(".json")
         H, W = self.shape
         planes = np.dstack([self.rgb, self.luminance_cd_m2, self.illuminance_lux, self.illuminance_error_lux])
-        spec = oiio.ImageSpec(W, H, len(CHANNELS), oiio.FLOAT)
-        spec.channelnames = tuple(CHANNELS)
-        spec.attribute("compression", "zip")
-        spec.attribute("luxsim:units", "; ".join(f"{k}: {v}" for k, v in CHANNELS.items()))
-        spec.attribute("luxsim:camera", self.camera.name)
-        spec.attribute("luxsim:interpolation", self.interpolation)
-        spec.attribute("luxsim:illuminance_error", self.note)
-        _atomic_image(exr, spec, planes.astype(np.float32))
-        disp = np.round(self.display_srgb() * 255.0).astype(np.uint8)
-        _atomic_image(png, oiio.ImageSpec(W, H, 3, oiio.UINT8), disp)
-        return {"exr": exr, "png": png}
+        with FileSet(js) as out:
+            what = f"luxsim run {out.run_id}: view {self.camera.name}, {self.interpolation} interpolation"
+            spec = oiio.ImageSpec(W, H, len(CHANNELS), oiio.FLOAT)
+            spec.channelnames = tuple(CHANNELS)
+            spec.attribute("compression", "zip")
+            spec.attribute("luxsim:units", "; ".join(f"{k}: {v}" for k, v in CHANNELS.items()))
+            spec.attribute("luxsim:camera", self.camera.name)
+            spec.attribute("luxsim:interpolation", self.interpolation)
+            spec.attribute("luxsim:illuminance_error", self.note)
+            spec.attribute("luxsim:run_id", out.run_id)
+            spec.attribute("ImageDescription", what)
+            _write_image(out.path(exr.name), spec, planes.astype(np.float32))
+            out.add_written(exr.name)
+            disp = np.round(self.display_srgb() * 255.0).astype(np.uint8)
+            pspec = oiio.ImageSpec(W, H, 3, oiio.UINT8)
+            pspec.attribute("ImageDescription", what + " (tone-mapped sRGB)")
+            _write_image(out.path(png.name), pspec, disp)
+            out.add_written(png.name)
+            out.commit({"kind": "render", "exr": exr.name, "png": png.name, "channels": CHANNELS,
+                        "camera": self.camera.name, "width_px": W, "height_px": H,
+                        "interpolation": self.interpolation, "illuminance_error": self.note, **(manifest or {})})
+        return {"exr": exr, "png": png, "manifest": js}
 
 
-def _atomic_image(path: Path, spec, pixels: np.ndarray) -> None:
+def check_view_path(exr_path: str | os.PathLike, flag: str = "--out") -> None:
+    """Fail (before any work) unless ``exr_path`` is an ``.exr`` name in an existing writable
+    folder whose ``<name>.json`` beside it is absent or a previous view's manifest.
+
+    Raises
+    ------
+    InputError
+        Naming the path and ``flag``.
+    """
+    import json
+
+    exr = Path(exr_path)
+    if exr.suffix.lower() != ".exr":
+        raise InputError(str(exr), f"{flag}: the view is written as OpenEXR: give a .exr file name")
+    if not exr.parent.is_dir():
+        raise InputError(str(exr), f"{flag}: folder {exr.parent} does not exist")
+    if not os.access(exr.parent, os.W_OK | os.X_OK):
+        raise InputError(str(exr), f"{flag}: folder {exr.parent} is not writable")
+    if exr.is_dir():
+        raise InputError(str(exr), f"{flag} is a folder, not a file name")
+    js = exr.with_suffix(".json")
+    if js.exists():
+        try:
+            ok = json.loads(js.read_text(encoding="utf-8")).get("kind") == "render"
+        except (OSError, ValueError, AttributeError):
+            ok = False
+        if not ok:
+            raise InputError(str(js), f"{flag}: the view's manifest would replace this file, which is not a "
+                                      f"luxsim render manifest: choose another name")
+
+
+def _write_image(path: Path, spec, pixels: np.ndarray) -> None:
+    """Write an image with OpenImageIO (into a staging folder: no temporary name needed)."""
     import OpenImageIO as oiio
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
-            raise OSError(f"{path}: cannot write image ({oiio.geterror()})")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a picture should be readable like any other file
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    out = oiio.ImageOutput.create(str(path))
+    if out is None or not out.open(str(path), spec) or not out.write_image(pixels) or not out.close():
+        raise OSError(f"{path}: cannot write image ({oiio.geterror()})")
 
 
 def _luminaire_hits(luminaires, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -111,7 +111,7 @@ def test_json_validates_against_its_fields(measured):
     doc = json.loads(measured["paths"]["json"].read_text())
     jsonschema.validate(doc, T.JSON_SCHEMA)
     names = {f.name for f in dataclasses.fields(T.TradeoffResult)}
-    assert set(T.JSON_SCHEMA["properties"]) == names | {"units", "luxsim_version"}
+    assert set(T.JSON_SCHEMA["properties"]) == names | {"units", "luxsim_version", "run_id", "files"}
     assert set(T.JSON_SCHEMA["properties"]["rows"]["items"]["properties"]) == \
         {f.name for f in dataclasses.fields(TradeoffRow)}
     assert [TradeoffRow(**dict(r, seeds=tuple(r["seeds"]))) for r in doc["rows"]] == list(measured["res"].rows)

@@ -22,8 +22,8 @@ def _luxsim(*args, cwd) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
-    out = tmp_path_factory.mktemp("vq")
-    p = _luxsim("validate", "--suite", "quick", "--out", str(out), cwd=out)
+    out = tmp_path_factory.mktemp("vq") / "out"  # not the working folder: the report set replaces --out whole
+    p = _luxsim("validate", "--suite", "quick", "--out", str(out), cwd=out.parent)
     print(p.stdout[-4000:], p.stderr[-2000:])
     return p, out
 
@@ -50,14 +50,14 @@ def test_quick_suite_passes_and_writes_three_files(quick):
 
 
 def test_a_broken_reference_value_exits_1_and_names_the_case(tmp_path):
-    p = _luxsim("validate", "--suite", "quick", "--out", str(tmp_path), "--case", "CIE171-5.2-diffuse",
+    p = _luxsim("validate", "--suite", "quick", "--out", str(tmp_path / "o"), "--case", "CIE171-5.2-diffuse",
                 "--case-override", "CIE171-5.2-diffuse:reference.values.0.value=120", cwd=tmp_path)
     assert p.returncode == 1, p.stdout + p.stderr
     assert "FAILED: CIE171-5.2-diffuse" in p.stdout
-    junit = ET.parse(tmp_path / "junit.xml").getroot()
+    junit = ET.parse(tmp_path / "o" / "junit.xml").getroot()
     failed = [t.get("name") for t in junit.iter("testcase") if t.find("failure") is not None]
     assert failed == ["CIE171-5.2-diffuse"]
-    rep = json.loads((tmp_path / "report.json").read_text())
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
     assert rep["cases"][0]["overrides"] == ["reference.values.0.value=120"]
 
 

@@ -24,7 +24,6 @@ import numpy as np
 from ..report import svgplot
 from ..report.document import build_report, check_out_dir, write_reports
 from ..report.records import CaseResult, Check, Row
-from ..results import atomic_write_text
 from .mcmc import ChainResult
 from .measurements import Readings, read_measurements
 from .model import ParameterModel
@@ -134,8 +133,8 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
                           extra={"calibration": {"verdict": out["verdict"], "p_ppc": out["p_ppc"],
                                                  "chi2_min": out["chi2_min"], "dof": out["dof"],
                                                  "posterior": post, "grids": grids}})
-    paths = write_reports(report, out_dir, {"calibration": plots})
-    atomic_write_text(Path(out_dir) / "predictive.csv", predictive_csv(grid_slices, pred.nominal_lux, pp))
+    paths = write_reports(report, out_dir, {"calibration": plots}, extra=lambda s, run_id: {
+        "predictive": s.add_text("predictive.csv", predictive_csv(grid_slices, pred.nominal_lux, pp, run_id))})
     for p in post:
         d = p["display"]
         log(f"  {p['parameter']:24s} posterior median {d['p50']:.5g}  95 % [{d['p2.5']:.5g}, {d['p97.5']:.5g}]"
@@ -144,7 +143,7 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
         f"p = {out['p_ppc']:.3f}: {out['verdict'].upper()}; chain {s['n_steps']} steps x {s['n_walkers']} walkers, "
         f"tau_max {s['tau_max_steps']:.1f} ({'converged' if s['converged'] else 'NOT converged'}), "
         f"acceptance {s['acceptance_mean']:.2f}")
-    log("wrote " + ", ".join(str(p) for p in list(paths.values()) + [Path(out_dir) / "predictive.csv"]))
+    log("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0 if res.status == "pass" else 1
 
 
@@ -209,7 +208,8 @@ def _plots(readings: Readings, median_lux: np.ndarray, po: dict, ch: ChainResult
     return plots
 
 
-def predictive_csv(grid_slices: list[tuple[str, slice, object]], nominal_lux: np.ndarray, pp: dict) -> str:
+def predictive_csv(grid_slices: list[tuple[str, slice, object]], nominal_lux: np.ndarray, pp: dict,
+                   run_id: str = "") -> str:
     """``predictive.csv``: per sensor of every grid, the nominal and posterior predictive illuminance.
 
     Parameters
@@ -220,6 +220,8 @@ def predictive_csv(grid_slices: list[tuple[str, slice, object]], nominal_lux: np
         Illuminance at the nominal parameters, lx.
     pp : dict
         Posterior predictive percentiles ``p2.5`` ... ``p97.5``, each ndarray (S,), lx.
+    run_id : str
+        The output set's run id (last column ``run_id``, as in ``sensors.csv``).
 
     Returns
     -------
@@ -229,9 +231,9 @@ def predictive_csv(grid_slices: list[tuple[str, slice, object]], nominal_lux: np
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["grid", "x_m", "y_m", "z_m", "E_nominal_lux", "E_p2.5_lux", "E_p16_lux", "E_p50_lux", "E_p84_lux",
-                "E_p97.5_lux"])
+                "E_p97.5_lux", "run_id"])
     for path, sl, g in grid_slices:
         for i, pt in zip(range(sl.start, sl.stop), g.points_m):
             w.writerow([path, *(f"{c:.6f}" for c in pt), f"{nominal_lux[i]:.6g}",
-                        *(f"{pp[k][i]:.6g}" for k in _PERCENTILE_KEYS)])
+                        *(f"{pp[k][i]:.6g}" for k in _PERCENTILE_KEYS), run_id])
     return buf.getvalue()

@@ -20,8 +20,13 @@ file                contents
 ``run.sh``          ``oconv`` + ``rtrace -I -h`` + the lux conversion; ``RTRACE_OPTS`` and
                     ``RTRACE_PROCS`` override the options and the number of processes
 ``manifest.json``   what was written: grids, luminaires (how each is represented, its radiance),
-                    counts, options, warnings
+                    counts, options, warnings; the run id and every other file with its SHA-256
 ==================  ============================================================================
+
+The files are one output set (:mod:`luxsim.output_set`): staged beside ``out_dir`` and swapped in
+whole, ``manifest.json`` its manifest.  The ``.rad`` files, ``luxsim.cal`` and ``run.sh`` carry the
+run id in a first comment line; ``sensors.pts`` and the web data files are plain numbers for
+rtrace and carry it only through the manifest's hashes.
 
 Units.  Radiance radiance is in W sr^-1 m^-2 with its luminous efficacy of white light,
 :data:`RADIANCE_EFFICACY_LM_PER_W` = 179 lm/W: a luminance ``L`` cd/m^2 is written as ``L / 179``
@@ -79,7 +84,7 @@ from ..errors import InputError
 from ..grids import grids_to_solve
 from ..luminaires import model_name
 from ..mesh import find_parallelograms
-from ..results import atomic_write_text
+from ..output_set import OutputSet
 from ..sampling import triangle_areas, triangle_normals
 from ..scene import Luminaire, Material, Scene
 
@@ -193,6 +198,8 @@ class RadianceExport:
         ``flux_lm``, ``radiance_w_sr_m2`` (the light material's value, before any web).
     warnings : list of str
         What the export could not carry over exactly (plus the reader's warnings).
+    run_id : str
+        The output set's run id (``manifest.json``, first comment of the ``.rad`` files).
     """
 
     out_dir: Path
@@ -204,6 +211,7 @@ class RadianceExport:
     grids: list[tuple[str, int]]
     luminaires: list[dict] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    run_id: str = ""
 
     @property
     def n_sensors(self) -> int:
@@ -694,23 +702,42 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
                             n_light_polygons=w.n_light_polygons, n_light_spheres=w.n_light_spheres,
                             n_webs=len(w.webs), grids=[(g.path, g.n_points) for g in grids],
                             luminaires=w.records, warnings=warnings)
-    texts["manifest"] = json.dumps({
+    manifest = {
         "source": scene.source, "units": {"length": "m", "radiance": "W/sr/m^2 (179 lm/W)", "illuminance": "lx"},
         "illuminance_lux": "179 * (0.265 R + 0.670 G + 0.065 B) of rtrace -I",
         "rtrace_options": rtrace_options, "grids": [{"path": p, "sensors": n} for p, n in result.grids],
         "counts": {"polygons": result.n_polygons, "light_polygons": result.n_light_polygons,
                    "light_spheres": result.n_light_spheres, "webs": result.n_webs, "sensors": result.n_sensors},
-        "luminaires": w.records, "warnings": warnings}, indent=2) + "\n"
+        "luminaires": w.records, "warnings": warnings}
     try:
-        if out.exists() and not out.is_dir():
-            raise InputError(str(out), "exists and is not a folder")
-        out.mkdir(parents=True, exist_ok=True)
-        for role, path in files.items():
-            atomic_write_text(path, texts[role])
-        files["run"].chmod(files["run"].stat().st_mode | 0o111)
+        with OutputSet(out, flag="DIR", manifest=EXPORT_MANIFEST, legacy=EXPORT_LEGACY) as s:
+            result.run_id = s.run_id
+            for role, path in files.items():
+                if role != "manifest":
+                    s.add_text(path.name, _with_run_id(path.name, texts[role], s.run_id))
+            (s.staging / "run.sh").chmod((s.staging / "run.sh").stat().st_mode | 0o111)
+            s.commit(manifest)
     except OSError as err:
         raise InputError(str(out), f"cannot write the Radiance files: {err.strerror or err}") from None
     return result
+
+
+#: The manifest of an export set, and the names of the files an export (and its run.sh) writes.
+EXPORT_MANIFEST = "manifest.json"
+EXPORT_LEGACY = ("materials.rad", "luminaires.rad", "geometry.rad", "luxsim.cal", "sensors.pts", "run.sh",
+                 "manifest.json", "web*.dat", "scene.oct", "irradiance_rgb.txt", "illuminance_lux.txt", ".*.tmp*")
+
+
+def _with_run_id(name: str, text: str, run_id: str) -> str:
+    """``text`` with the run id in a first comment line where the format has comments."""
+    if name.endswith(".rad"):
+        return f"# luxsim run {run_id}\n" + text
+    if name.endswith(".cal"):
+        return f"{{ luxsim run {run_id} }}\n" + text
+    if name == "run.sh":
+        head, rest = text.split("\n", 1)
+        return f"{head}\n# luxsim run {run_id}\n{rest}"
+    return text  # sensors.pts, web<k>.dat: numbers only (rtrace, Radiance data files)
 
 
 # ------------------------------------------------------------------------------------ running

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..output_set import OutputSet
 from ..results import atomic_write_text
 from .render import _e
 
@@ -426,13 +427,20 @@ def render_engineer_html(res: dict, results_dir: str | Path, title: str | None =
     for k in range(1, len(parts)):  # number the sections that are there
         parts[k] = f"{k}. " + parts[k].split(". ", 1)[1]
     html_body = "<h2>".join(parts)
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{_e(t)}</title>"
+    rid = f"<meta name='luxsim-run-id' content='{_e(res['run_id'])}'>" if res.get("run_id") else ""
+    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>{rid}<title>{_e(t)}</title>"
             f"<meta name='viewport' content='width=device-width, initial-scale=1'><style>{_CSS}</style></head>"
             f"<body><main>{html_body}</main></body></html>\n")
 
 
 def write_engineer_report(results_dir: str | Path, out: str | Path | None = None) -> Path:
-    """Write the report of a results folder (atomically).
+    """Write the report of a results folder.
+
+    ``RESULTS_DIR/report.html`` (the default) joins the solve's output set: the set is staged
+    again with the report added and swapped in whole (:class:`luxsim.output_set.OutputSet`), under
+    the solve's run id (the report is of that run; its ``<meta name='luxsim-run-id'>`` says so)
+    and with ``results.json`` listing it.  Another ``out`` is one file, written atomically.
+    A folder of an older luxsim (no ``files`` in results.json) gets report.html written in place.
 
     Parameters
     ----------
@@ -444,9 +452,37 @@ def write_engineer_report(results_dir: str | Path, out: str | Path | None = None
     Returns
     -------
     Path
+
+    Raises
+    ------
+    InputError
+        Not a results folder, a file its results.json lists is missing, or the folder cannot be
+        replaced (it is the current folder or holds files that are not the set's).
     """
+    import os
+
     d = Path(results_dir)
     res = load_results(d)
     path = Path(out) if out is not None else d / REPORT_NAME
-    atomic_write_text(path, render_engineer_html(res, d))
-    return path
+    files, rid = res.get("files"), res.get("run_id")
+    in_set = os.path.realpath(path) == os.path.realpath(d / REPORT_NAME)
+    if not in_set or not isinstance(files, list) or not isinstance(rid, str) or not rid:
+        atomic_write_text(path, render_engineer_html(res, d))
+        return path
+    names = [f["name"] for f in files if isinstance(f, dict) and isinstance(f.get("name"), str)
+             and f["name"] != REPORT_NAME]
+    missing = [n for n in names if not (d / n).is_file()]
+    if missing:
+        raise InputError(str(d / missing[0]), "listed in results.json but missing: the folder is not a complete set")
+    with OutputSet(d, run_id=rid, flag="RESULTS_DIR") as s:
+        for n in names:  # the solve's files, unchanged (hard links where the file system has them)
+            target = s.path(n)
+            try:
+                os.link(d / n, target)
+            except OSError:
+                s.add_file(n, d / n)
+            s.add_written(n)
+        s.add_text(REPORT_NAME, render_engineer_html(res, s.staging))
+        manifest = {k: v for k, v in res.items() if k not in ("run_id", "files")}
+        final = s.commit(manifest)
+    return final[REPORT_NAME]

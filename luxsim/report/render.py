@@ -90,11 +90,12 @@ def render_html(report: dict, plots: dict[str, list] | None = None, title: str |
     t = title or f"luxsim {report['kind']} report" + (f" ({report['suite']} suite)" if report.get("suite") else "")
     s = report["summary"]
     verdict = '<span class="pass">PASSED</span>' if report["passed"] else '<span class="fail">FAILED</span>'
-    out = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{_e(t)}</title><style>{_CSS}</style></head><body>",
+    rid = f"<meta name='luxsim-run-id' content='{_e(report['run_id'])}'>" if report.get("run_id") else ""
+    out = [f"<!DOCTYPE html><html><head><meta charset='utf-8'>{rid}<title>{_e(t)}</title><style>{_CSS}</style></head><body>",
            f"<h1>{_e(t)}</h1>",
            f"<p class='meta'>luxsim {_e(report['luxsim_version'])} &middot; {_e(report['created_utc'])} &middot; "
            f"{_e(report['host']['platform'])}, {report['host']['cpus']} CPUs &middot; wall time "
-           f"{report['wall_time_s']:.1f} s</p>",
+           f"{report['wall_time_s']:.1f} s" + (f" &middot; run {_e(report['run_id'])}" if report.get("run_id") else "") + "</p>",
            f"<p>{verdict}: {s['passed']}/{s['cases']} cases passed"
            + (f"; failed: {_e(', '.join(s['failed_ids']))}" if s["failed_ids"] else "") + "</p>"]
     bench = report.get("benchmarks", {}).get("likelihood")
@@ -164,6 +165,9 @@ def render_junit(report: dict) -> str:
     suite = ET.SubElement(root, "testsuite", name=name, tests=str(s["cases"]), failures=str(s["failed"]),
                           errors=str(s["errors"]), time=f"{report['wall_time_s']:.2f}",
                           timestamp=report["created_utc"])
+    if report.get("run_id"):
+        props = ET.SubElement(suite, "properties")
+        ET.SubElement(props, "property", name="luxsim.run_id", value=str(report["run_id"]))
     for c in report["cases"]:
         tc = ET.SubElement(suite, "testcase", classname=name, name=c["id"], time=f"{c['wall_time_s']:.2f}")
         if c["status"] in ("fail", "error"):

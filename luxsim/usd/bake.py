@@ -65,6 +65,10 @@ def check_result_paths(src: Path, out: Path) -> None:
         raise InputError(str(out), "the result layer cannot replace its input (the input is never modified)")
     if not out.parent.is_dir():
         raise InputError(str(out), f"folder {out.parent} does not exist")
+    if not os.access(out.parent, os.W_OK | os.X_OK):
+        raise InputError(str(out), f"folder {out.parent} is not writable")
+    if out.is_dir():
+        raise InputError(str(out), "is a folder, not a layer file name")
 
 
 def _patch_colour(results: "Results") -> np.ndarray:
