@@ -48,7 +48,7 @@ def bake(stage_path: str | os.PathLike, out_path: str | os.PathLike, quality: st
     quality : str
         Preset (``draft``, ``standard``, ``high``, ``reference``).
     seed : int
-        The same seed writes the same bytes.
+        The same seed writes the same bytes, apart from the run id (``customLayerData.luxsim.run_id``).
     purposes : sequence of str
         UsdGeom purposes lit (default ``default`` and ``render``).
     variants, time

@@ -145,13 +145,18 @@ def test_result_layer_passes_usd_validation(office_baked):
 
 def test_bake_is_deterministic_for_a_seed(tmp_path):
     """Bake twice with one seed (into sibling folders, so the relative sublayer path is the
-    same): byte-identical layers; another seed changes them."""
+    same): byte-identical layers apart from the run id (customLayerData.luxsim.run_id, unique per
+    run, docs/output-set.md); another seed changes them."""
+    import re
+    rid = re.compile(rb'string run_id = "(\d{8}T\d{6}Z-\d+-[0-9a-f]{6})"')
     src = example_path("office")
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     a = luxsim.bake(src, tmp_path / "a" / "OUT.usda", quality="draft", seed=4, mesh_error=False).layer
     b = luxsim.bake(src, tmp_path / "b" / "OUT.usda", quality="draft", seed=4, mesh_error=False).layer
-    assert a.read_bytes() == b.read_bytes()
+    ids = [rid.findall(x.read_bytes()) for x in (a, b)]
+    assert len(ids[0]) == len(ids[1]) == 1 and ids[0] != ids[1]
+    assert rid.sub(b"ID", a.read_bytes()) == rid.sub(b"ID", b.read_bytes())
     c = luxsim.bake(src, tmp_path / "a" / "other.usda", quality="draft", seed=5, mesh_error=False).layer
     assert c.read_bytes() != a.read_bytes()
 
