@@ -8,6 +8,12 @@ leaves its staging folder, which the CLI's SIGTERM handler removes (``luxsim_cli
 next run removes otherwise.  The manifest (``results.json`` for a solve) lists every other file of
 the set with its SHA-256 and carries the run id.  See ``docs/output-set.md``.
 
+Each command has its own manifest name (``report.json`` for validate / calibrate, ``manifest.json``
+for export radiance, ``tradeoff.json``); a folder is replaceable only by the command whose set it
+holds.  Files that go beside each other in a folder the run does not own (``luxsim render -o
+view.exr``: the EXR, the PNG and ``view.json``) are a :class:`FileSet`: staged in a hidden folder
+and moved in one rename each with SIGTERM/SIGINT held from the first to the last.
+
 Other writers add files through one object::
 
     with OutputSet("out") as out:

@@ -46,3 +46,8 @@ def test_calibrate_recovers_known_parameters(tmp_path):
     grids = {g["path"]: g for g in rep["calibration"]["grids"]}
     assert len(grids["/luxsim/Measurements"]["posterior_p50_lux"]) == len(pts)
     assert (out / "report.html").is_file() and (out / "junit.xml").is_file() and (out / "predictive.csv").is_file()
+    from test_output_sets_commands import manifest_of  # one set: report.json lists the others with SHA-256
+    rid = manifest_of(out, "report.json", {"report.html", "junit.xml", "predictive.csv"})[0]
+    assert rid in (out / "report.html").read_text() and rid in (out / "junit.xml").read_text()
+    lines = (out / "predictive.csv").read_text().splitlines()
+    assert lines[0].endswith(",run_id") and all(line.endswith("," + rid) for line in lines[1:])

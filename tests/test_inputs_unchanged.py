@@ -83,6 +83,6 @@ def test_no_command_changes_an_input_or_writes_outside_out(tmp_path):
         assert not list(cwd.iterdir()), f"{name} wrote into its working folder: {list(cwd.iterdir())}"
         assert not list(tmp.iterdir()), f"{name} left files in TMPDIR: {list(tmp.iterdir())}"
     assert sorted(p.name for p in outs.iterdir()) == ["batch", "cal", "lit.usda", "rad", "solve", "val", "view.exr",
-                                                      "view.png"]
+                                                      "view.json", "view.png"]
     assert tree_hashes(ROOT / "validation") == val_before, "validate changed its case files or scenes"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cwd", "inputs", "outs", "tmp"]

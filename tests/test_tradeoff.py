@@ -107,6 +107,14 @@ def test_png_is_a_valid_image_of_the_written_size(measured):
     assert not list(measured["out"].glob(".*tmp*"))
 
 
+def test_json_and_png_are_one_set_with_the_run_id(measured):
+    from test_output_sets_commands import image_attr, manifest_of
+    rid, doc = manifest_of(measured["out"], "tradeoff.json", {"tradeoff.png"})
+    assert rid in image_attr(measured["paths"]["png"], "ImageDescription")
+    assert doc["recommended"] == measured["res"].recommended
+    assert sorted(p.name for p in measured["out"].parent.iterdir() if p.name.startswith("out")) == ["out"]
+
+
 def test_json_validates_against_its_fields(measured):
     doc = json.loads(measured["paths"]["json"].read_text())
     jsonschema.validate(doc, T.JSON_SCHEMA)
