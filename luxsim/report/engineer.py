@@ -474,7 +474,11 @@ def write_engineer_report(results_dir: str | Path, out: str | Path | None = None
     missing = [n for n in names if not (d / n).is_file()]
     if missing:
         raise InputError(str(d / missing[0]), "listed in results.json but missing: the folder is not a complete set")
-    with OutputSet(d, run_id=rid, flag="RESULTS_DIR") as s:
+    try:
+        stage = OutputSet(d, run_id=rid, flag="RESULTS_DIR")
+    except ValueError:
+        raise InputError(str(d / "results.json"), f"run_id {rid!r} is not a luxsim run id") from None
+    with stage as s:
         for n in names:  # the solve's files, unchanged (hard links where the file system has them)
             target = s.path(n)
             try:
