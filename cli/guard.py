@@ -36,8 +36,20 @@ class Terminated(BaseException):
     so no ``except Exception`` swallows it); writers clean their temporary files on the way out."""
 
 
+#: Set by the SIGTERM handler: an exception that follows it is its consequence (a library that
+#: caught the ``Terminated`` and raised its own error, e.g. USD's module loader interrupted while
+#: it imports), so the run still ends as terminated (143), not as bad input or a bug.
+_SIGTERM_SEEN = [False]
+
+
 def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM subprocess test
+    _SIGTERM_SEEN[0] = True
     raise Terminated()
+
+
+def _terminated(err_out) -> int:
+    print("luxsim: terminated (SIGTERM)", file=err_out)
+    return EXIT_TERMINATED
 
 
 def install_sigterm():
@@ -90,14 +102,21 @@ def run_guarded(fn: Callable[[], int], debug: bool = False, stderr=None) -> int:
         The exit status (see the ``EXIT_*`` constants).
     """
     err_out = stderr or sys.stderr
+    _SIGTERM_SEEN[0] = False
     try:
         return fn()
+    except Terminated:
+        return _terminated(err_out)
     except LuxsimError as err:
+        if _SIGTERM_SEEN[0]:
+            return _terminated(err_out)
         if debug:
             raise
         print(PREFIX + _one_line(err), file=err_out)
         return EXIT_BAD_INPUT
     except OSError as err:  # e.g. an output folder that cannot be written, a disk that is full
+        if _SIGTERM_SEEN[0]:
+            return _terminated(err_out)
         if debug:
             raise
         where = f"{err.filename}: " if err.filename else ""
@@ -106,9 +125,6 @@ def run_guarded(fn: Callable[[], int], debug: bool = False, stderr=None) -> int:
     except KeyboardInterrupt:
         print("luxsim: interrupted", file=err_out)
         return EXIT_INTERRUPTED
-    except Terminated:
-        print("luxsim: terminated (SIGTERM)", file=err_out)
-        return EXIT_TERMINATED
     except MemoryError as err:
         if debug:
             raise
@@ -116,6 +132,8 @@ def run_guarded(fn: Callable[[], int], debug: bool = False, stderr=None) -> int:
                                  f"--quality draft (rerun with --debug for the traceback)"), file=err_out)
         return EXIT_INTERNAL
     except Exception as err:  # the top-level guard: a bug, never a traceback by default
+        if _SIGTERM_SEEN[0]:
+            return _terminated(err_out)
         if debug:
             raise
         where = ""

@@ -6,7 +6,10 @@ Each run is a real ``luxsim`` process (``luxsim_cli.main.main`` with its SIGTERM
 from a helper process that has imported luxsim once, so 20 trials cost seconds rather than 22
 interpreter start-ups.  Kill times are random but seeded (reproducible in CI); most kills land
 while the set is being written: the test hook ``LUXSIM_TEST_WRITE_DELAY_S`` pauses before each
-file and before the swap.
+file and before the swap.  (A kill that lands while USD's C++ module loader imports a pxr
+module makes USD print its own warning with a Python traceback; the helper imports pxr up front, as
+a long-running process would have, and ``test_an_error_caused_by_sigterm_still_exits_143`` checks
+that the exit status is right even then.)
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ from test_output_sets_commands import image_attr
 ZYGOTE = r"""
 import json, os, sys
 import luxsim, luxsim.view, luxsim.usd.read, luxsim_cli.main as cli, luxsim_validation.suite  # warm imports
+import luxsim.usd.camera, luxsim.report.engineer, luxsim.isolux, luxsim.tradeoff
 import OpenImageIO
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade, Vt  # USD's loader must not be interrupted mid-import
 print("ready", flush=True)
 for line in sys.stdin:
     req = json.loads(line)
@@ -142,3 +147,24 @@ def test_sigterm_during_validate_and_render_leaves_the_previous_or_the_new_set(t
     print(f"\n20 SIGTERM trials in {time.monotonic() - t0:.1f} s: validate {v}, render {r}")
     assert v["previous"] >= 1 and r["previous"] >= 1  # some kills landed before the swap
     assert v["new"] + r["new"] >= 1
+
+
+def test_an_error_caused_by_sigterm_still_exits_143():
+    """A library that catches the SIGTERM's ``Terminated`` and raises its own error (USD's loader,
+    interrupted mid-import, did: exit 70 "internal error" in an early version of the test above)."""
+    import io
+
+    from luxsim_cli import guard
+
+    def interrupted() -> int:
+        try:
+            guard._on_sigterm(signal.SIGTERM, None)
+        except guard.Terminated:
+            raise RuntimeError("Error loading lib vt") from None
+        return 0
+
+    err = io.StringIO()
+    assert guard.run_guarded(interrupted, stderr=err) == guard.EXIT_TERMINATED
+    assert err.getvalue() == "luxsim: terminated (SIGTERM)\n"
+    err = io.StringIO()  # the flag belongs to one run: the next one's bug is a bug again
+    assert guard.run_guarded(lambda: 1 // 0, stderr=err) == guard.EXIT_INTERNAL and "ZeroDivisionError" in err.getvalue()
