@@ -49,7 +49,7 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     from embreex import rtcore_scene as rtcs
     from embreex.mesh_construction import TriangleMesh
 
-    corners = patches.corners_m[:patches.n_front]
+    corners = patches.ray_triangles()
     centre = 0.5 * (corners.reshape(-1, 3).min(0) + corners.reshape(-1, 3).max(0))
     scene = rtcs.EmbreeScene()
     TriangleMesh(scene, (corners - centre).astype(np.float32))

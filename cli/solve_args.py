@@ -39,6 +39,9 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rays-per-patch", type=int, default=None, help="form-factor rays per patch")
     p.add_argument("--gather-rays", type=int, default=None, help="final-gather rays per sensor")
     p.add_argument("--tolerance", type=float, default=None, help="solver residual tolerance")
+    p.add_argument("--cluster-max-angle", type=float, default=None, dest="cluster_max_angle_deg",
+                   help="cluster input triangles much smaller than the patch edge into patches whose "
+                        "normals spread at most this, degrees (0: off; default 25, reference 0; docs/clustering.md)")
     p.add_argument("--form-factors", default=None, dest="form_factor_method",
                    help="monte-carlo (default) | hemicube | analytic")
     p.add_argument("--target-error", type=_relative, default=None, dest="target_error",
@@ -78,7 +81,7 @@ def solve_options(args) -> dict:
                 patch_edge_m=args.patch_edge_m, rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
                 tolerance=args.tolerance, form_factor_method=args.form_factor_method, mesh_error=args.mesh_error,
                 target_error=args.target_error, max_time_s=args.max_time_s, target_on=args.target_on,
-                max_memory_bytes=_memory(args.max_memory))
+                max_memory_bytes=_memory(args.max_memory), cluster_max_angle_deg=args.cluster_max_angle_deg)
 
 
 def purposes_option(args) -> tuple[str, ...] | None:

@@ -321,7 +321,7 @@ def _room_background(scene: Scene, eye: np.ndarray, view: np.ndarray, edge_m: fl
     from .transport.formfactors import compute_form_factors
     from .transport.patch_direct import patch_direct_illuminance
     patches = mesh_scene(scene, edge_m)
-    caster = RayCaster(patches.corners_m[:patches.n_front])
+    caster = RayCaster(patches.ray_triangles())
     E0 = patch_direct_illuminance(patches, scene.luminaires, None, stage_rng(seed, "patch_direct"), 1, 2, 1)
     E0 = E0.sum(axis=1, keepdims=True)
     ff = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=TABULAR_RAYS_PER_PATCH,

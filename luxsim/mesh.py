@@ -1,5 +1,6 @@
-"""Patches from surfaces: uniform subdivision to a target edge length, adaptive refinement at
-illuminance gradients, vertex connectivity."""
+"""Patches from surfaces: uniform subdivision to a target edge length, clustering of triangles much
+smaller than it (``luxsim.cluster``, docs/clustering.md), adaptive refinement at illuminance
+gradients, vertex connectivity."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .sampling import triangle_areas, triangle_normals
+from .cluster import cluster_labels
+from .sampling import points_on_triangles, triangle_areas, triangle_normals
 from .scene import Scene
 
 __all__ = ["Patches", "mesh_scene", "refine_patches", "adaptive_subdivision", "patch_edge_for", "subdivide_triangles", "find_parallelograms",
-           "subdivide_parallelograms"]
+           "subdivide_parallelograms", "patch_points", "anchor_points"]
 
 
 @dataclass
@@ -45,6 +47,14 @@ class Patches:
     back_twin : ndarray (n_front,), int64
         Index of the back-side twin of each front patch, -1 when the surface is one-sided
         (a ray reaching the back of a one-sided patch is absorbed).
+    element_corners_m, element_normals, element_areas_m2, element_patch, element_source
+        ``None`` unless some patch is a cluster of input triangles (docs/clustering.md).  Then
+        every patch is made of elements (triangles; a plain patch is its own single element):
+        corners (M, 3, 3), unit normals (M, 3), areas (M,), the patch of each (M,), ascending,
+        so a patch's elements are contiguous and the front patches' elements come first) and
+        the source triangle of each (M,).  For a cluster, ``corners_m`` / ``patch_vertices`` are
+        its largest member (a stand-in, not its geometry), ``centroids_m`` the area centroid,
+        ``normals`` the area-weighted mean, ``areas_m2`` the sum of its members.
     """
 
     corners_m: np.ndarray
@@ -60,10 +70,69 @@ class Patches:
     n_degenerate_skipped: int = 0
     n_front: int = 0
     back_twin: np.ndarray | None = None
+    element_corners_m: np.ndarray | None = None
+    element_normals: np.ndarray | None = None
+    element_areas_m2: np.ndarray | None = None
+    element_patch: np.ndarray | None = None
+    element_source: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return int(len(self.areas_m2))
+
+    @property
+    def clustered(self) -> bool:
+        """Whether some patch is a cluster of several triangles."""
+        return self.element_patch is not None
+
+    @property
+    def is_cluster(self) -> np.ndarray:
+        """(N,) bool: patches made of more than one element."""
+        if self.element_patch is None:
+            return np.zeros(self.n, dtype=bool)
+        return np.bincount(self.element_patch, minlength=self.n) > 1
+
+    @property
+    def n_front_elements(self) -> int:
+        """Number of elements of the front patches (the triangles handed to the ray caster)."""
+        if self.element_patch is None:
+            return self.n_front
+        return int(np.searchsorted(self.element_patch, self.n_front))
+
+    def ray_triangles(self) -> np.ndarray:
+        """The triangles of the front patches for :class:`luxsim.raycast.RayCaster`, (M_front, 3, 3);
+        a hit's triangle index is mapped to its patch by :func:`luxsim.raycast.resolve_hits`."""
+        if self.element_corners_m is None:
+            return self.corners_m[:self.n_front]
+        return self.element_corners_m[:self.n_front_elements]
+
+    def as_elements(self) -> tuple["Patches", np.ndarray]:
+        """One patch per element (display, interpolation), and the patch of each: ``(P, index)``.
+
+        Unclustered patches come back unchanged with ``index = arange(n)``.  Values per patch
+        become values per element as ``values[index]``.
+        """
+        if self.element_corners_m is None:
+            return self, np.arange(self.n)
+        ep = self.element_patch
+        flat = self.element_corners_m.reshape(-1, 3)
+        v = self.vertices_m
+        ext = float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 1.0
+        q = np.round((flat - flat.min(axis=0)) / (1e-9 * max(ext, 1e-9))).astype(np.int64)
+        uniq, inverse = np.unique(q, axis=0, return_inverse=True)
+        verts = np.zeros((len(uniq), 3))
+        verts[inverse.reshape(-1)] = flat
+        nfe = self.n_front_elements
+        twin_el = np.full(nfe, -1, dtype=np.int64)  # elements of twins follow their front's order
+        if self.back_twin is not None:
+            has = self.back_twin[ep[:nfe]] >= 0
+            twin_el[has] = nfe + np.arange(int(has.sum()))
+        return Patches(corners_m=self.element_corners_m, centroids_m=self.element_corners_m.mean(axis=1),
+                       normals=self.element_normals, areas_m2=self.element_areas_m2,
+                       material_index=self.material_index[ep], surface_triangle=self.element_source,
+                       prim_index=self.prim_index[ep], two_sided=self.two_sided[ep], vertices_m=verts,
+                       patch_vertices=inverse.reshape(-1, 3), n_degenerate_skipped=self.n_degenerate_skipped,
+                       n_front=nfe, back_twin=twin_el), ep
 
 
 def _template(n: int) -> np.ndarray:
@@ -113,10 +182,13 @@ def subdivide_triangles(corners_m: np.ndarray, max_edge_m: float) -> tuple[np.nd
     return np.concatenate(out)[order], np.concatenate(parent)[order]
 
 
-def mesh_scene(scene: Scene, max_edge_m: float) -> Patches:
+def mesh_scene(scene: Scene, max_edge_m: float, cluster_max_angle_deg: float = 0.0) -> Patches:
     """Mesh the scene's reflecting surfaces into patches no larger than ``max_edge_m``.
 
-    Zero-area (degenerate) triangles are skipped and counted.
+    Zero-area (degenerate) triangles are skipped and counted.  With ``cluster_max_angle_deg`` > 0
+    triangles much smaller than ``max_edge_m`` are clustered into patches of about that size
+    (:func:`luxsim.cluster.cluster_labels`, docs/clustering.md); 0 (the default here) keeps one
+    patch or more per input triangle.
     """
     s = scene.surfaces
     corners = s.corners()
@@ -125,6 +197,12 @@ def mesh_scene(scene: Scene, max_edge_m: float) -> Patches:
     good = np.isfinite(area) & (area > 1e-14 * max(extent, 1e-9) ** 2)  # relative to scene size
     n_bad = int((~good).sum())
     idx = np.flatnonzero(good)
+    members = np.zeros(0, np.int64)
+    if cluster_max_angle_deg > 0:
+        members, m_src, m_lab, loose, l_src = _clusters(scene, corners, idx, max_edge_m, cluster_max_angle_deg,
+                                                         1e-9 * max(extent, 1e-9))
+        if len(members):
+            idx = np.setdiff1d(idx, np.union1d(m_src, l_src))
     quads, q_parent, used = find_parallelograms(corners[idx], s.material_index[idx] * 2 + s.two_sided[idx],
                                                 s.prim_index[idx])
     rest = idx[~used]
@@ -132,37 +210,80 @@ def mesh_scene(scene: Scene, max_edge_m: float) -> Patches:
     sub_q, par_q = subdivide_parallelograms(quads, max_edge_m)
     sub = np.concatenate([sub_q, sub_t])
     parent = np.concatenate([idx[q_parent][par_q], rest[par_t]])
-    order = np.argsort(parent, kind="stable")  # keep patches of one source together
-    return _assemble(scene, sub[order], parent[order], n_bad)
+    if not len(members):
+        order = np.argsort(parent, kind="stable")  # keep patches of one source together
+        return _assemble(scene, sub[order], parent[order], n_bad)
+    sub = np.concatenate([sub, loose])  # pieces of clustered sources left out of every cluster
+    parent = np.concatenate([parent, l_src])
+    order = np.argsort(parent, kind="stable")
+    return _assemble(scene, sub[order], parent[order], n_bad, members, m_src, m_lab)
 
 
-def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pairs of triangles that form a parallelogram across their shared longest edge.
-
-    Rooms are mostly rectangles authored as quads; gridding a rectangle a x b into cells of
-    side <= h needs about 2ab/h^2 triangles, while splitting its two triangles regularly by
-    their diagonal needs 2(a^2 + b^2)/h^2 (2.6x more for a 6 m x 2.8 m wall).
-
-    Parameters
-    ----------
-    corners : ndarray (T, 3, 3)
-    group, prim : ndarray (T,)
-        Triangles pair only within the same group (material, sidedness) and prim.
+def _clusters(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float, max_angle_deg: float,
+              eps_m: float) -> tuple[np.ndarray, ...]:
+    """The clustered part of a mesh (docs/clustering.md).
 
     Returns
     -------
-    quads : ndarray (Q, 4, 3)
-        Corners a, b, c, d counter-clockwise (a + c = b + d).
-    parent : ndarray (Q,)
-        The first triangle of each pair (index into ``corners``).
-    used : ndarray (T,), bool
-        Triangles consumed by a quad.
+    members : ndarray (M, 3, 3)
+        Member triangles of the clusters (pieces of the sources), sorted by cluster.
+    m_src, m_lab : ndarray (M,)
+        Source triangle and cluster (0 .. C-1, ascending) of each member.
+    loose : ndarray (L, 3, 3)
+        Pieces of clustered sources that joined no cluster (they become patches of their own).
+    l_src : ndarray (L,)
     """
+    from .cluster import SMALL_FRACTION
+    s = scene.surfaces
+    small = SMALL_FRACTION * edge_m
+    empty = (np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3, 3)),
+             np.zeros(0, np.int64))
+    group = s.material_index[idx] * 2 + s.two_sided[idx]
+    quads, i_q, j_q, used = _pair_parallelograms(corners[idx], group, s.prim_index[idx])
+    side = np.maximum(np.linalg.norm(quads[:, 1] - quads[:, 0], axis=1), np.linalg.norm(quads[:, 3] - quads[:, 0], axis=1))
+    cand = ~used & (triangle_areas(corners[idx]) < 0.5 * SMALL_FRACTION * edge_m ** 2)
+    cand[i_q[side < small]] = True
+    cand[j_q[side < small]] = True
+    lum_paths = {l.path for l in scene.luminaires}
+    if lum_paths:  # emitters and luminous openings stay as they are
+        lum_prim = np.array([p in lum_paths for p in s.prim_paths], dtype=bool)
+        cand &= ~lum_prim[s.prim_index[idx]]
+    src = idx[cand]
+    if len(src) < 2:
+        return empty
+    pieces, par = subdivide_triangles(corners[src], small)
+    p_src = src[par]
+    lab = cluster_labels(pieces, np.stack([s.material_index[p_src] * 2 + s.two_sided[p_src], s.prim_index[p_src]], 1),
+                         edge_m, max_angle_deg, eps_m, source=par, source_corners_m=corners[src])
+    n = int(lab.max()) + 1
+    if n == 0:
+        return empty
+    cl = lab >= 0
+    lo = np.full(n, np.iinfo(np.int64).max)
+    hi = np.full(n, -1)
+    np.minimum.at(lo, lab[cl], p_src[cl])
+    np.maximum.at(hi, lab[cl], p_src[cl])
+    real = lo < hi  # a cluster of the pieces of one source triangle: that triangle is meshed as before
+    new = np.full(n, -1, dtype=np.int64)
+    new[real] = np.arange(int(real.sum()))
+    lab = np.where(cl, new[np.maximum(lab, 0)], -1)
+    cl = lab >= 0
+    if not cl.any():
+        return empty
+    taken = np.isin(p_src, np.unique(p_src[cl]))
+    o = np.flatnonzero(cl)[np.argsort(lab[cl], kind="stable")]
+    loose = taken & ~cl
+    return pieces[o], p_src[o], lab[o], pieces[loose], p_src[loose]
+
+
+def _pair_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`find_parallelograms`, also returning the second triangle of each pair:
+    ``quads, first, second, used``."""
     T = len(corners)
     used = np.zeros(T, dtype=bool)
     if T < 2:
-        return np.zeros((0, 4, 3)), np.zeros(0, np.int64), used
+        return np.zeros((0, 4, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64), used
     c = np.asarray(corners, dtype=np.float64)
     elen = np.linalg.norm(c[:, [1, 2, 0]] - c, axis=2)          # edge k: corner k -> k+1
     k = elen.argmax(axis=1)                                      # the longest edge (diagonal candidate)
@@ -197,6 +318,33 @@ def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
     used[i_idx] = True
     used[j_idx] = True
     quads = np.stack([e1[i_idx], o[j_idx], e2[i_idx], o[i_idx]], axis=1)
+    return quads, i_idx, j_idx, used
+
+
+def find_parallelograms(corners: np.ndarray, group: np.ndarray, prim: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs of triangles that form a parallelogram across their shared longest edge.
+
+    Rooms are mostly rectangles authored as quads; gridding a rectangle a x b into cells of
+    side <= h needs about 2ab/h^2 triangles, while splitting its two triangles regularly by
+    their diagonal needs 2(a^2 + b^2)/h^2 (2.6x more for a 6 m x 2.8 m wall).
+
+    Parameters
+    ----------
+    corners : ndarray (T, 3, 3)
+    group, prim : ndarray (T,)
+        Triangles pair only within the same group (material, sidedness) and prim.
+
+    Returns
+    -------
+    quads : ndarray (Q, 4, 3)
+        Corners a, b, c, d counter-clockwise (a + c = b + d).
+    parent : ndarray (Q,)
+        The first triangle of each pair (index into ``corners``).
+    used : ndarray (T,), bool
+        Triangles consumed by a quad.
+    """
+    quads, i_idx, _, used = _pair_parallelograms(corners, group, prim)
     return quads, i_idx, used
 
 
@@ -241,7 +389,8 @@ def refine_patches(scene: Scene, patches: Patches, split: np.ndarray) -> Patches
     scene : Scene
     patches : Patches
     split : ndarray (n_front,), bool
-        Front patches to split.
+        Front patches to split (clusters of input triangles are never split: they stay as
+        they are, docs/clustering.md).
 
     Returns
     -------
@@ -250,21 +399,45 @@ def refine_patches(scene: Scene, patches: Patches, split: np.ndarray) -> Patches
         radiosity, which never interpolates across patches for reported values).
     """
     nf = patches.n_front
+    is_cl = patches.is_cluster[:nf]
     c = patches.corners_m[:nf]
-    keep = ~np.asarray(split, dtype=bool)
+    keep = ~np.asarray(split, dtype=bool) & ~is_cl
+    cut = np.asarray(split, dtype=bool) & ~is_cl
     w = _template(2)
-    halves = np.einsum("skc,tcx->tskx", w, c[~keep]).reshape(-1, 3, 3)
+    halves = np.einsum("skc,tcx->tskx", w, c[cut]).reshape(-1, 3, 3)
     parent = np.concatenate([patches.surface_triangle[:nf][keep],
-                             np.repeat(patches.surface_triangle[:nf][~keep], 4)])
+                             np.repeat(patches.surface_triangle[:nf][cut], 4)])
     corners = np.concatenate([c[keep], halves])
-    return _assemble(scene, corners, parent, patches.n_degenerate_skipped)
+    if not is_cl.any():
+        return _assemble(scene, corners, parent, patches.n_degenerate_skipped)
+    ep = patches.element_patch
+    el = np.flatnonzero(is_cl[np.minimum(ep, nf - 1)] & (ep < nf))
+    lab = np.unique(ep[el], return_inverse=True)[1].reshape(-1)
+    return _assemble(scene, corners, parent, patches.n_degenerate_skipped, patches.element_corners_m[el],
+                     patches.element_source[el], lab)
 
 
-def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> Patches:
-    """Patches from front sub-triangles and their source triangles: adds back twins, welds vertices."""
+def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int,
+              cl_corners: np.ndarray | None = None, cl_source: np.ndarray | None = None,
+              cl_label: np.ndarray | None = None) -> Patches:
+    """Patches from front sub-triangles and their source triangles: adds back twins, welds vertices.
+
+    ``cl_corners`` (M, 3, 3), ``cl_source`` (M,), ``cl_label`` (M,) ascending 0 .. C-1: member
+    triangles of clusters, which become front patches after the sub-triangles.
+    """
     s = scene.surfaces
     extent = float(np.linalg.norm(np.ptp(s.vertices_m, axis=0))) if len(s.vertices_m) else 1.0
-    n_front = len(sub)
+    R = len(sub)
+    if cl_corners is not None and len(cl_corners):
+        C = int(cl_label.max()) + 1
+        el_area = triangle_areas(cl_corners)
+        big = np.lexsort((-el_area, cl_label))
+        first = big[np.searchsorted(cl_label[big], np.arange(C))]  # the largest member of each cluster
+        sub = np.concatenate([sub, cl_corners[first]])
+        parent = np.concatenate([parent, cl_source[first]])
+    else:
+        C = 0
+    n_front = R + C
     twin_of = np.flatnonzero(s.two_sided[parent])
     back_twin = np.full(n_front, -1, dtype=np.int64)
     back_twin[twin_of] = n_front + np.arange(len(twin_of))
@@ -272,6 +445,31 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
     parent = np.concatenate([parent, parent[twin_of]])
     normals = triangle_normals(sub)
     areas = triangle_areas(sub)
+    centroids = sub.mean(axis=1)
+    elements = {}
+    if C:
+        e_corners = np.concatenate([sub[:R], cl_corners])
+        e_patch = np.concatenate([np.arange(R), R + cl_label])
+        e_source = np.concatenate([parent[:R], cl_source])
+        tw = back_twin[e_patch] >= 0
+        e_corners = np.concatenate([e_corners, e_corners[tw][:, ::-1]])
+        e_source = np.concatenate([e_source, e_source[tw]])
+        e_patch = np.concatenate([e_patch, back_twin[e_patch[tw]]])
+        o = np.argsort(e_patch, kind="stable")
+        e_corners, e_patch, e_source = e_corners[o], e_patch[o], e_source[o]
+        e_n = triangle_normals(e_corners)
+        e_a = triangle_areas(e_corners)
+        N = len(sub)
+        A = np.bincount(e_patch, weights=e_a, minlength=N)
+        m = np.stack([np.bincount(e_patch, weights=e_a * e_n[:, k], minlength=N) for k in range(3)], 1)
+        x = np.stack([np.bincount(e_patch, weights=e_a * e_corners[:, :, k].mean(axis=1), minlength=N)
+                      for k in range(3)], 1)
+        cl = np.bincount(e_patch, minlength=N) > 1
+        normals[cl] = m[cl] / np.linalg.norm(m[cl], axis=1)[:, None]
+        areas[cl] = A[cl]
+        centroids[cl] = x[cl] / A[cl][:, None]
+        elements = dict(element_corners_m=e_corners, element_normals=e_n, element_areas_m2=e_a,
+                        element_patch=e_patch.astype(np.int64), element_source=e_source)
     # weld vertices (quantised to 1e-9 of the scene extent) for connectivity
     flat = sub.reshape(-1, 3)
     q = np.round((flat - flat.min(axis=0)) / (1e-9 * max(extent, 1e-9))).astype(np.int64) if len(flat) else np.zeros((0, 3), np.int64)
@@ -280,7 +478,7 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
     verts[inverse.reshape(-1)] = flat
     return Patches(
         corners_m=sub,
-        centroids_m=sub.mean(axis=1),
+        centroids_m=centroids,
         normals=normals,
         areas_m2=areas,
         material_index=s.material_index[parent],
@@ -292,7 +490,65 @@ def _assemble(scene: Scene, sub: np.ndarray, parent: np.ndarray, n_bad: int) -> 
         n_degenerate_skipped=n_bad,
         n_front=n_front,
         back_twin=back_twin,
+        **elements,
     )
+
+
+def patch_points(patches: Patches, start: int, stop: int, n_samples: int, rng: np.random.Generator
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Stratified uniform points on patches ``start .. stop-1`` and the surface normal at each.
+
+    A triangle patch: :func:`luxsim.sampling.points_on_triangles`, its normal.  A cluster: the
+    same draw, then each point is replaced by one on a member triangle chosen with probability
+    proportional to its area (stratified: the k-th of n points takes the member at area fraction
+    (k + u)/n), uniform on it, with that member's normal -- so rays start on the real surface.
+
+    Returns
+    -------
+    points : ndarray (stop - start, n_samples, 3)
+    normals : ndarray (stop - start, n_samples, 3)
+    """
+    pts = points_on_triangles(patches.corners_m[start:stop], n_samples, rng)
+    nrm = np.broadcast_to(patches.normals[start:stop, None], pts.shape).copy()
+    if patches.element_patch is None:
+        return pts, nrm
+    cl = np.flatnonzero(patches.is_cluster[start:stop])
+    if not len(cl):
+        return pts, nrm
+    p = start + cl
+    ep = patches.element_patch
+    lo = np.searchsorted(ep, p)
+    hi = np.searchsorted(ep, p, side="right")
+    cum = np.concatenate([[0.0], np.cumsum(patches.element_areas_m2)])
+    k = np.arange(n_samples)
+    u = (k[None, :] + rng.random((len(p), n_samples))) / n_samples              # (P, n) in [0, 1)
+    target = cum[lo][:, None] + u * (cum[hi] - cum[lo])[:, None]
+    e = np.clip(np.searchsorted(cum, target, side="right") - 1, lo[:, None], hi[:, None] - 1)
+    r = rng.random((len(p), n_samples, 2))
+    su = np.sqrt(r[..., 0])
+    b = np.stack([1.0 - su, r[..., 1] * su, su * (1.0 - r[..., 1])], axis=-1)     # (P, n, 3)
+    pts[cl] = np.einsum("pnk,pnkx->pnx", b, patches.element_corners_m[e])
+    nrm[cl] = patches.element_normals[e]
+    return pts, nrm
+
+
+def anchor_points(patches: Patches) -> tuple[np.ndarray, np.ndarray]:
+    """One point on each patch and the normal there, (N, 3) each: the centroid and normal of a
+    triangle patch; for a cluster, the centroid and normal of its member nearest the area centroid
+    (a curved cluster's area centroid lies off its surface)."""
+    pts = patches.centroids_m.copy()
+    nrm = patches.normals.copy()
+    if patches.element_patch is None:
+        return pts, nrm
+    ep = patches.element_patch
+    ec = patches.element_corners_m.mean(axis=1)
+    d = np.linalg.norm(ec - patches.centroids_m[ep], axis=1)
+    o = np.lexsort((d, ep))
+    first = o[np.searchsorted(ep[o], np.arange(patches.n))]
+    cl = patches.is_cluster
+    pts[cl] = ec[first[cl]]
+    nrm[cl] = patches.element_normals[first[cl]]
+    return pts, nrm
 
 
 def patch_edge_for(scene: Scene, patch_edge_m: float, min_divisions: int) -> float:
@@ -352,15 +608,18 @@ def adaptive_subdivision(scene: Scene, patches: Patches, illuminance_at: Illumin
     min_edge = base_edge / 2 ** levels * 0.999
     for _ in range(levels):
         nf = patches.n_front
-        c = patches.corners_m[:nf]
-        cen = patches.centroids_m[:nf]
-        nrm = patches.normals[:nf]
-        probe = np.concatenate([cen[:, None], c + 0.1 * (cen[:, None] - c)], axis=1)  # (nf, 4, 3)
-        E = np.asarray(illuminance_at(probe.reshape(-1, 3), np.repeat(nrm, 4, axis=0), c)).reshape(nf, 4)
-        ref = E[:, 0] + 0.05 * max(float(E[:, 0].mean()), 1e-300)
+        reg = np.flatnonzero(~patches.is_cluster[:nf])  # clusters are not probed, not split
+        c = patches.corners_m[reg]
+        cen = patches.centroids_m[reg]
+        nrm = patches.normals[reg]
+        probe = np.concatenate([cen[:, None], c + 0.1 * (cen[:, None] - c)], axis=1)  # (nr, 4, 3)
+        E = np.asarray(illuminance_at(probe.reshape(-1, 3), np.repeat(nrm, 4, axis=0),
+                                      patches.ray_triangles())).reshape(len(reg), 4)
+        ref = E[:, 0] + 0.05 * max(float(E[:, 0].mean()) if len(reg) else 0.0, 1e-300)
         spread = np.abs(E[:, 1:] - E[:, :1]).max(axis=1)
         edge = np.linalg.norm(c[:, [1, 2, 0]] - c, axis=2).max(axis=1)
-        split = (spread > threshold * ref) & (edge > 2 * min_edge)
+        split = np.zeros(nf, dtype=bool)
+        split[reg] = (spread > threshold * ref) & (edge > 2 * min_edge)
         if not split.any():
             break
         patches = refine_patches(scene, patches, split)

@@ -93,7 +93,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             band_tolerance: float | None = None, adaptive_levels: int | None = None,
             adaptive_threshold: float | None = None, form_factor_method: str | None = None,
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-            max_memory_bytes: int | None = None) -> PreparedScene:
+            max_memory_bytes: int | None = None, cluster_max_angle_deg: float | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
@@ -110,7 +110,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                     direct_points_per_patch=direct_points_per_patch, solver=solver, tolerance=tolerance,
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
-                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
+                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
+                    cluster_max_angle_deg=cluster_max_angle_deg)
 
     report("read", 0.0)
     scene = load_scene(stage_or_path)
@@ -130,13 +131,14 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     report("mesh", 0.1)
     edge = patch_edge_for(scene, q.patch_edge_m, q.min_divisions)
     check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes)  # InputError before allocating
-    patches = mesh_scene(scene, edge)
+    cluster_deg = q.cluster_max_angle_deg if q.form_factor_method != "analytic" else 0.0  # docs/clustering.md
+    patches = mesh_scene(scene, edge, cluster_deg)
     if patches.n_degenerate_skipped:
         warnings.append(f"skipped {patches.n_degenerate_skipped} degenerate (zero-area) triangle(s)")
     clock.lap("mesh")
 
     report("visibility build", 0.15)
-    caster = RayCaster(patches.corners_m[:patches.n_front])
+    caster = RayCaster(patches.ray_triangles())
     clock.lap("visibility_build")
     n_uniform = patches.n
     if q.adaptive_levels > 0 and scene.luminaires:
@@ -149,7 +151,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                                       far_field_tolerance=PROBE_FAR_FIELD_TOLERANCE).sum(axis=1)
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
-        caster = RayCaster(patches.corners_m[:patches.n_front])
+        caster = RayCaster(patches.ray_triangles())
         clock.lap("adaptive")
 
     report("direct", 0.2)
@@ -195,7 +197,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
           band_tolerance: float | None = None, adaptive_levels: int | None = None,
           adaptive_threshold: float | None = None, form_factor_method: str | None = None,
           hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-          max_memory_bytes: int | None = None) -> Results:
+          max_memory_bytes: int | None = None, cluster_max_angle_deg: float | None = None) -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -227,7 +229,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
         What ``target_error`` applies to: every sensor (default) or each grid's E_avg / E_min.
     patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
     direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
-    form_factor_method, hemicube_resolution, sensor_shadow_rays : optional
+    form_factor_method, hemicube_resolution, sensor_shadow_rays, cluster_max_angle_deg : optional
         Override the preset's knob of the same name (``None``: keep it); units and meaning in
         :class:`luxsim.quality.Quality`.
     max_memory_bytes : int, optional
@@ -244,7 +246,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                     direct_points_per_patch=direct_points_per_patch, solver=solver, tolerance=tolerance,
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
-                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
+                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
+                    cluster_max_angle_deg=cluster_max_angle_deg)
     scene = load_scene(stage_or_path)
     if target_error is None:
         return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes)

@@ -58,6 +58,10 @@ class Quality:
         Shadow rays from each sensor towards each area or spherical luminaire (sensors are few,
         so they get many more than patches: penumbrae at sensors are resolved, and their noise
         is part of ci95_lux).
+    cluster_max_angle_deg : float
+        Input triangles smaller than half the patch edge are clustered into patches of about the
+        patch edge whose members' normals lie within this many degrees of the cluster's mean
+        normal (docs/clustering.md); 0 turns clustering off (default 25; ``reference``: 0).
     """
 
     name: str
@@ -76,6 +80,7 @@ class Quality:
     form_factor_method: str = "monte-carlo"
     hemicube_resolution: int = 64
     sensor_shadow_rays: int = 256
+    cluster_max_angle_deg: float = 25.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -97,7 +102,8 @@ PRESETS: dict[str, Quality] = {
     "reference": Quality(
         name="reference", patch_edge_m=0.1, min_divisions=24, rays_per_patch=2048, gather_rays=16384,
         emitter_subdivision=8, shadow_samples=32, direct_points_per_patch=9, tolerance=1e-9,
-        band_tolerance=0.0005, adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096),
+        band_tolerance=0.0005, adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096,
+        cluster_max_angle_deg=0.0),
 }
 
 
@@ -122,12 +128,14 @@ _DOMAINS: dict[str, tuple[str, float, bool, float | None]] = {
     "adaptive_threshold": ("float", 0.0, False, None),
     "hemicube_resolution": ("int", 2, True, 4096),
     "sensor_shadow_rays": ("int", 1, True, None),
+    "cluster_max_angle_deg": ("float", 0.0, True, 60.0),
 }
 
 
 def _flag(knob: str) -> str:
     """The command-line flag of a knob (``patch_edge_m`` -> ``--patch-edge``)."""
-    name = {"form_factor_method": "form-factors"}.get(knob, knob.removesuffix("_m").replace("_", "-"))
+    name = {"form_factor_method": "form-factors", "cluster_max_angle_deg": "cluster-max-angle"}.get(
+        knob, knob.removesuffix("_m").replace("_", "-"))
     return f"--{name}"
 
 

@@ -237,7 +237,8 @@ class RayCaster:
 def resolve_hits(patches: "Patches", triangle: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Map Embree triangle hits to the patch whose side was hit (-1: missed or absorbed back side).
 
-    The caster is built from the front patches (``patches.corners_m[:patches.n_front]``); a ray
+    The caster is built from the front patches (``patches.ray_triangles()``: their elements
+    when some patch is a cluster, docs/clustering.md); a ray
     that arrives against a front patch's normal hit its front, otherwise its back, which is the
     patch's reversed twin (``patches.back_twin``, -1 for a one-sided surface: absorbed).
 
@@ -246,7 +247,8 @@ def resolve_hits(patches: "Patches", triangle: np.ndarray, directions: np.ndarra
     patches : Patches
         Anything with ``normals`` (N, 3) and ``back_twin`` (N,) arrays.
     triangle : ndarray (R,)
-        Front-patch index hit by each ray (from :meth:`RayCaster.intersect`), -1 for a miss.
+        Front-patch (or front-element) index hit by each ray (from :meth:`RayCaster.intersect`),
+        -1 for a miss.
     directions : ndarray (R, 3)
         Ray directions.
     """
@@ -254,7 +256,12 @@ def resolve_hits(patches: "Patches", triangle: np.ndarray, directions: np.ndarra
     out = np.full(len(tri), -1, dtype=np.int64)
     hit = tri >= 0
     t = tri[hit]
-    front_side = np.einsum("ij,ij->i", directions[hit], patches.normals[t]) < 0.0
+    element_patch = getattr(patches, "element_patch", None)
+    if element_patch is not None:  # clustered patches: the caster holds their elements
+        front_side = np.einsum("ij,ij->i", directions[hit], patches.element_normals[t]) < 0.0
+        t = element_patch[t]
+    else:
+        front_side = np.einsum("ij,ij->i", directions[hit], patches.normals[t]) < 0.0
     out_hit = np.where(front_side, t, patches.back_twin[t])
     out[hit] = out_hit
     return out

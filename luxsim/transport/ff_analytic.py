@@ -101,7 +101,8 @@ def adjacent_pairs(patches: Patches) -> tuple[np.ndarray, np.ndarray]:
 
     Built as the incidence matrix I (patches x vertices): P = I I^T > 0 off the diagonal.  A
     front patch and its back twin share all three vertices and are included (their factor is
-    0).  T-junctions (a vertex in the middle of a neighbour's edge) are not detected.
+    0).  T-junctions (a vertex in the middle of a neighbour's edge) are not detected.  Clusters of
+    input triangles (docs/clustering.md) are left out: their pairs keep the ray-cast estimate.
 
     Returns
     -------
@@ -113,6 +114,9 @@ def adjacent_pairs(patches: Patches) -> tuple[np.ndarray, np.ndarray]:
     inc = sp.csr_matrix((np.ones(pv.size), (np.repeat(np.arange(N), 3), pv.ravel())), shape=(N, V))
     P = (inc @ inc.T).tocoo()
     off = P.row != P.col
+    if patches.clustered:  # a cluster's corners are a stand-in: its pairs keep their ray-cast value
+        cl = patches.is_cluster
+        off &= ~cl[P.row] & ~cl[P.col]
     return P.row[off].astype(np.int64), P.col[off].astype(np.int64)
 
 
@@ -349,7 +353,7 @@ def analytic_raw(patches: Patches, caster: RayCaster | None = None, n_pts: int =
     Raises
     ------
     InputError
-        Too many patches for an O(N^2) method, or visibility without a caster.
+        Too many patches for an O(N^2) method, visibility without a caster, or clustered patches.
     """
     N = patches.n
     cost = float(N) * float(N) * max(int(n_pts), 1)
@@ -361,6 +365,10 @@ def analytic_raw(patches: Patches, caster: RayCaster | None = None, n_pts: int =
                          f"coarser patches")
     if visibility and caster is None:
         raise InputError("form factor method 'analytic'", "visibility=True needs a RayCaster")
+    if patches.clustered:
+        raise InputError("form factor method 'analytic'",
+                         "needs triangle patches; clusters of input triangles are not (set "
+                         "--cluster-max-angle 0, docs/clustering.md)")
     eps = _scene_eps(patches)
     i, j = _facing_pairs(patches, eps)
     f = pair_form_factors(patches, i, j, n_pts, caster=caster if visibility else None, rng=rng, eps_m=eps)

@@ -42,10 +42,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
-from ..mesh import Patches
+from ..cluster import rotate_directions
+from ..mesh import Patches, patch_points
 from ..seeds import require_rng
 from ..raycast import RayCaster, resolve_hits
-from ..sampling import cosine_hemisphere, points_on_triangles
+from ..sampling import cosine_hemisphere
 from .ff_analytic import analytic_raw, near_field_form_factors
 from .ff_correction import FormFactorCorrection, correct_form_factors, enforce_reciprocity
 from .hemicube import hemicube_pixel_count, hemicube_raw
@@ -116,7 +117,7 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
     ----------
     patches : Patches
     caster : RayCaster
-        Built from ``patches.corners_m[:patches.n_front]``.
+        Built from ``patches.ray_triangles()``.
     rays_per_patch : int
         Rays per patch: stratified points on the patch, stratified cosine-weighted directions,
         the direction strata randomly permuted against the point strata.
@@ -136,11 +137,13 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
     for s in range(0, N, per_chunk):  # a few chunks of (patches x rays)
         e = min(s + per_chunk, N)
         m = e - s
-        origins = points_on_triangles(patches.corners_m[s:e], n, rng).reshape(-1, 3)
+        origins, nrm = patch_points(patches, s, e, n, rng)  # on the real surface, its normal there
+        origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
         dirs = cosine_hemisphere(patches.normals[s:e], n, rng)
         perm = np.argsort(rng.random((m, n)), axis=1)  # decorrelate point and direction strata
         dirs = np.take_along_axis(dirs, perm[..., None], axis=1).reshape(-1, 3)
-        nrm = np.repeat(patches.normals[s:e], n, axis=0)
+        if patches.clustered:  # a cluster's members: cosine about each member's own normal
+            dirs = rotate_directions(dirs, np.repeat(patches.normals[s:e], n, axis=0), nrm)
         tri, _ = caster.intersect(origins, dirs, normals=nrm)
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), n)
@@ -298,7 +301,7 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     ----------
     patches : Patches
     caster : RayCaster
-        Built from ``patches.corners_m[:patches.n_front]``.
+        Built from ``patches.ray_triangles()``.
     method : str
         A key of ``FORM_FACTOR_METHODS``: ``"monte-carlo"``, ``"hemicube"`` or ``"analytic"``.
     rays_per_patch : int
@@ -413,7 +416,7 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
     ----------
     patches : Patches
     caster : RayCaster
-        Built from ``patches.corners_m[:patches.n_front]``.
+        Built from ``patches.ray_triangles()``.
     method : str
         A key of ``FORM_FACTOR_METHODS``.
     rays_per_patch : int

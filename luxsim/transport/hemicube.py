@@ -31,10 +31,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
-from ..mesh import Patches
+from ..cluster import rotate_directions
+from ..mesh import Patches, anchor_points, patch_points
 from ..seeds import require_rng
 from ..raycast import RayCaster, resolve_hits
-from ..sampling import points_on_triangles, tangent_frames
+from ..sampling import tangent_frames
 
 __all__ = ["hemicube_pixels", "hemicube_raw", "hemicube_pixel_count"]
 
@@ -99,7 +100,7 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
     ----------
     patches : Patches
     caster : RayCaster
-        Built from ``patches.corners_m[:patches.n_front]``.
+        Built from ``patches.ray_triangles()``.
     resolution : int
         Hemicube resolution R (3 R^2 rays per patch).
     rng : numpy.random.Generator, optional
@@ -124,13 +125,13 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
     local, dF = hemicube_pixels(resolution)
     P = len(dF)
     theta = rng.uniform(0.0, 2.0 * np.pi, N)
-    t0, b0 = tangent_frames(patches.normals)
+    anchor, n = anchor_points(patches)  # triangles: centroid, normal; clusters: on a member
+    t0, b0 = tangent_frames(n)
     ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    n = patches.normals
     # rows of each frame: the tangents rotated by theta about the normal, and the normal
     frames = np.stack([ct * t0 + st * b0, -st * t0 + ct * b0, n], axis=1)  # (N, 3, 3)
     # every pixel direction is above the tangent plane: push the origins off once, here
-    origins_all = patches.centroids_m + caster.offset_m * n
+    origins_all = anchor + caster.offset_m * n
     if origins not in ("centroid", "stratified"):
         raise InputError("hemicube origins", f"must be 'centroid' or 'stratified', got {origins!r}")
     per_chunk = max(1, _RAY_CHUNK // P)
@@ -142,10 +143,15 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
         if origins == "centroid":
             org = np.repeat(origins_all[s:e], P, axis=0)
         else:
-            pts = points_on_triangles(patches.corners_m[s:e], P, rng)
+            pts, pn = patch_points(patches, s, e, P, rng)
             perm = np.argsort(rng.random((m, P)), axis=1)  # strata to pixels at random
-            pts = np.take_along_axis(pts, perm[..., None], axis=1) + caster.offset_m * n[s:e, None]
-            org = pts.reshape(-1, 3)
+            pts = np.take_along_axis(pts, perm[..., None], axis=1)
+            if patches.clustered:  # each member's own hemisphere
+                pn = np.take_along_axis(pn, perm[..., None], axis=1).reshape(-1, 3)
+                dirs = rotate_directions(dirs, np.repeat(n[s:e], P, axis=0), pn)
+                org = pts.reshape(-1, 3) + caster.offset_m * pn
+            else:
+                org = (pts + caster.offset_m * n[s:e, None]).reshape(-1, 3)
         tri, _ = caster.intersect(org, dirs)
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), P)
