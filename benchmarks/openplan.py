@@ -50,7 +50,31 @@ def counts(n: int) -> dict:
     return {"n": n, "floor_m2": (n * BAY_M) ** 2, "luminaires": 2 * n * n, "sensors": per_side ** 2}
 
 
-def build_openplan(n: int, out: str | os.PathLike) -> Path:
+#: Rounded desks (``desk="rounded"``): a superellipsoid slab of 4 k^2 triangles (k = 71: 20 164,
+#: of which 2 x 2k at the poles have zero area), the "20 000-triangle desk" of issue 10.
+ROUNDED_K = 71
+ROUNDED_EXPONENT = 0.15
+
+
+def rounded_slab(centre, size, k: int = ROUNDED_K, exponent: float = ROUNDED_EXPONENT):
+    """Points and triangles of a slab with rounded edges (a superellipsoid: k x 2k quads split
+    into triangles, outward normals), metres."""
+    import numpy as np
+
+    th = np.linspace(0.0, np.pi, k + 1)
+    ph = np.linspace(0.0, 2 * np.pi, 2 * k, endpoint=False)
+    T_, P_ = np.meshgrid(th, ph, indexing="ij")
+    unit = np.stack([np.sin(T_) * np.cos(P_), np.sin(T_) * np.sin(P_), np.cos(T_)], axis=-1)
+    V = (np.asarray(centre) + 0.5 * np.asarray(size) * np.sign(unit) * np.abs(unit) ** exponent).reshape(-1, 3)
+    m = 2 * k
+    i, j = np.meshgrid(np.arange(k), np.arange(m), indexing="ij")
+    a, b = i * m + j, i * m + (j + 1) % m
+    c, d = a + m, b + m
+    tri = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    return V, tri
+
+
+def build_openplan(n: int, out: str | os.PathLike, desk: str = "box") -> Path:
     """Write the n x n open-plan stage to ``out`` (a .usda/.usdc path) and return the path.
 
     Parameters
@@ -59,6 +83,9 @@ def build_openplan(n: int, out: str | os.PathLike) -> Path:
         Bays per side (>= 1).
     out : path
         Output stage; written under a temporary name and renamed into place.
+    desk : {"box", "rounded"}
+        Box desks (12 triangles each) or rounded ones of the same size (:func:`rounded_slab`,
+        20 164 triangles each).
 
     Returns
     -------
@@ -70,6 +97,8 @@ def build_openplan(n: int, out: str | os.PathLike) -> Path:
 
     if n < 1:
         raise ValueError("n must be >= 1")
+    if desk not in ("box", "rounded"):
+        raise ValueError("desk must be 'box' or 'rounded'")
     X = Y = n * BAY_M
     Z = HEIGHT_M
     layer, stage = author.new_stage(1.0, "Z", ("Looks", "Room", "Furniture", "Lights", "Grids"))
@@ -104,6 +133,18 @@ def build_openplan(n: int, out: str | os.PathLike) -> Path:
                 base = len(pts)
                 pts.extend(tuple(round(c, 9) for c in q) for q in p)
                 idx.extend(base + k for f in faces for k in f)
+        if kind == "Desks" and desk == "rounded":
+            pts, idx = [], []
+            for i in range(n):
+                for j in range(n):
+                    cx, cy = i * BAY_M + DESK_CENTRE[0], j * BAY_M + DESK_CENTRE[1]
+                    V, tri = rounded_slab((cx, cy, DESK_TOP_Z - DESK_THICKNESS / 2),
+                                          (DESK_SIZE[0], DESK_SIZE[1], DESK_THICKNESS))
+                    base = len(pts)
+                    pts.extend(tuple(round(float(c), 9) for c in q) for q in V)
+                    idx.extend(int(base + v) for v in tri.ravel())
+            author.define_mesh(stage, f"/World/Furniture/{kind}", pts, [3] * (len(idx) // 3), idx, mats["Furniture"])
+            continue
         author.define_mesh(stage, f"/World/Furniture/{kind}", pts, [4] * (len(idx) // 4), idx, mats["Furniture"])
 
     luminance = LIGHT_FLUX_LM / (math.pi * LIGHT_SIZE_M ** 2)

@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/scale.py [--n 1,2,4,8] [--quality draft] [--runs 1] [--out DIR] [--seed 1]
+                               [--desk box|rounded] [--cluster-max-angle DEG]
 
 For each n the stage is written by :mod:`openplan` (``DIR/openplan_<n>.usda``) and solved in a
 fresh Python process (so peak memory is that run's): ``luxsim.solve(..., mesh_error=False)``.
@@ -78,7 +79,7 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     return out
 
 
-def worker(stage: str, quality: str, seed: int) -> dict:
+def worker(stage: str, quality: str, seed: int, cluster_max_angle_deg: float | None = None) -> dict:
     """One solve in this process; returns the measurements as a dict."""
     import luxsim
 
@@ -88,7 +89,8 @@ def worker(stage: str, quality: str, seed: int) -> dict:
         marks.append((name, time.process_time(), _rss_mib()))
 
     t0, c0 = time.perf_counter(), time.process_time()
-    r = luxsim.solve(stage, quality=quality, seed=seed, mesh_error=False, progress=progress)
+    r = luxsim.solve(stage, quality=quality, seed=seed, mesh_error=False, progress=progress,
+                     cluster_max_angle_deg=cluster_max_angle_deg)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
     peak = _rss_mib()
@@ -109,7 +111,8 @@ def worker(stage: str, quality: str, seed: int) -> dict:
     try:  # the memory guard's estimate next to the measured peak
         from luxsim.memory_guard import estimate_memory
         from luxsim.quality import get_quality
-        est = estimate_memory(r.internals["scene"], get_quality(quality), p["edge_m"], out["sensors"])
+        est = estimate_memory(r.internals["scene"], get_quality(quality, cluster_max_angle_deg=cluster_max_angle_deg),
+                              p["edge_m"], out["sensors"])
         out["mem_estimate_MiB"] = est.total_bytes / 2 ** 20
         out["patches_estimate"] = est.patches
     except ImportError:
@@ -130,9 +133,11 @@ def fit_exponent(x, y) -> float:
     return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
 
 
-def run_one(stage: Path, quality: str, seed: int) -> dict:
+def run_one(stage: Path, quality: str, seed: int, cluster_max_angle_deg: float | None = None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(stage), "--quality", quality,
            "--seed", str(seed)]
+    if cluster_max_angle_deg is not None:
+        cmd += ["--cluster-max-angle", str(cluster_max_angle_deg)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
@@ -180,10 +185,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=str(HERE / "out_scale"))
     ap.add_argument("--tag", default="", help="suffix of the output files (e.g. before/after)")
+    ap.add_argument("--desk", default="box", choices=("box", "rounded"),
+                    help="box: a 12-triangle slab; rounded: a rounded slab of 20 164 triangles (docs/clustering.md)")
+    ap.add_argument("--cluster-max-angle", type=float, default=None, dest="cluster_max_angle_deg",
+                    help="luxsim's cluster_max_angle_deg (default: the preset's; 0: no clustering)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(args.worker, args.quality, args.seed)))
+        print(json.dumps(worker(args.worker, args.quality, args.seed, args.cluster_max_angle_deg)))
         return 0
 
     from openplan import build_openplan, counts
@@ -195,13 +204,15 @@ def main(argv=None) -> int:
     hdr = (f"{'n':>3} {'floor m2':>8} {'lum':>4} {'sensors':>7} {'patches':>8} {'wall s':>7} "
            f"{'cpu s':>7} {'dir cpu':>7} {'direct':>7} {'adapt':>6} {'ff':>7} {'gather':>6} {'solve':>6} {'peakMiB':>7} {'estMiB':>7} {'lum/patch':>9} "
            f"{'lum/sensor':>10} {'ffMray/s':>8} {'raw1t':>6} {'castNt':>6}")
-    print(f"open-plan office, quality {args.quality}, runs {args.runs} (median), seed {args.seed}..")
+    print(f"open-plan office, quality {args.quality}, {args.desk} desks, cluster_max_angle_deg "
+          f"{'preset' if args.cluster_max_angle_deg is None else args.cluster_max_angle_deg}, runs {args.runs} (median), "
+          f"seed {args.seed}..")
     print(hdr)
     for n in ns:
-        stage = out / f"openplan_{n}.usda"
+        stage = out / (f"openplan_{n}.usda" if args.desk == "box" else f"openplan_{n}_{args.desk}.usda")
         if not stage.exists():
-            build_openplan(n, stage)
-        runs = [run_one(stage, args.quality, args.seed + k) for k in range(args.runs)]
+            build_openplan(n, stage, desk=args.desk)
+        runs = [run_one(stage, args.quality, args.seed + k, args.cluster_max_angle_deg) for k in range(args.runs)]
         r = median_run(runs) | counts(n)
         rows.append(r)
         if "error" in r:

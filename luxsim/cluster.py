@@ -4,16 +4,18 @@ A finely tessellated surface (a 20 000-triangle rounded desk, a floor exported a
 would otherwise cost one patch per input triangle however small.  Here the small triangles of one
 prim, material and sidedness are grouped into clusters of about the patch edge ``h``:
 
-1. candidates (:func:`luxsim.mesh.mesh_scene` picks them): both triangles of a parallelogram whose
-   longer side is below ``SMALL_FRACTION`` * h, and other triangles of area below
-   (``SMALL_FRACTION`` * h)^2 / 2, not of a luminaire's own prim (emitters and openings stay as
-   they are); a long sliver among them is first split regularly to edges <= ``SMALL_FRACTION`` * h.
-   Everything else is meshed as before (gridded or split to edges <= h);
+1. candidates (:func:`fine_regions`): the triangles of finely tessellated smooth regions -- more
+   than ``MIN_REGION_TRIANGLES`` triangles of one group, connected, neighbours' normals within
+   ``max_angle_deg``, of mean area below ``SMALL_FRACTION`` h^2 / 2 -- not of a luminaire's own
+   prim (emitters and openings stay as they are); each is first split regularly to edges <=
+   ``SMALL_FRACTION`` * h (a long sliver becomes pieces).  Everything else is meshed as before
+   (gridded or split to edges <= h);
 2. smooth regions: connected sets (triangles sharing an edge, vertices welded at 1e-9 of the
    scene extent; pieces of neighbouring sources count as neighbours) of one group whose
    neighbours' normals differ by at most ``max_angle_deg``; each region's bounding box (of its
    centroids) is cut into ceil(extent / h) equal cells per axis, so no sliver of a cell is left;
-3. a cluster is a connected set of one region in one cell;
+3. a cluster is a connected set of one region in one cell; a lone triangle (one the cell grid
+   cut off, touching its cell-mates only at a corner) joins a neighbouring cluster;
 4. where a cluster's normal spread (largest angle between a member's normal and the cluster's
    area-weighted mean normal) exceeds ``max_angle_deg``, it is halved across the main axis of its
    members' normals (the largest eigenvector of their area-weighted covariance) and step 3
@@ -36,10 +38,13 @@ from scipy.sparse.csgraph import connected_components
 
 from .sampling import triangle_areas, triangle_normals
 
-__all__ = ["SMALL_FRACTION", "DEFAULT_MAX_ANGLE_DEG", "cluster_labels", "normal_spread_deg", "rotate_directions"]
+__all__ = ["SMALL_FRACTION", "DEFAULT_MAX_ANGLE_DEG", "cluster_labels", "fine_regions", "normal_spread_deg",
+           "rotate_directions"]
 
 #: Triangles whose longest edge is below this fraction of the patch edge are clustered.
 SMALL_FRACTION = 0.5
+#: A smooth region of at most this many triangles is never clustered (an authored face).
+MIN_REGION_TRIANGLES = 2
 #: Rounds of halving a cluster whose normals spread too wide (each about halves the spread).
 MAX_SPLIT_ROUNDS = 8
 #: Spread no cluster exceeds, however small, degrees: even a tiny cluster stays within half a right angle of its mean.
@@ -218,12 +223,54 @@ def cluster_labels(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_
         lab = _components(len(cc), *links(key))
         n = int(lab.max()) + 1
         mean, spread = normal_spread_deg(nrm, area, lab, n)
+    # a lone triangle cut off by the cell grid (touching its cell only at a corner) joins a
+    # neighbouring cluster of its region
+    a, b = links(region)
+    a, b = np.concatenate([a, b]), np.concatenate([b, a])
+    lone = np.bincount(lab, minlength=n)[lab] == 1
+    sel = lone[a] & ~lone[b]
+    if sel.any():
+        target = lab.copy()
+        target[a[sel]] = lab[b[sel]]
+        lab = np.unique(target, return_inverse=True)[1].reshape(-1)
+        n = int(lab.max()) + 1
+        mean, spread = normal_spread_deg(nrm, area, lab, n)
     size = np.bincount(lab, minlength=n)
     keep = (size >= 2) & (spread <= allowed(lab, n))
     new = np.full(n, -1, dtype=np.int64)
     new[keep] = np.arange(int(keep.sum()))
     out[cand] = new[lab]
     return out
+
+
+def fine_regions(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_angle_deg: float,
+                 eps_m: float) -> np.ndarray:
+    """Triangles of finely tessellated smooth regions: the clustering candidates.
+
+    A smooth region is a connected set of triangles of one group (sharing edges, neighbours'
+    normals within ``max_angle_deg``).  It is finely tessellated when it has more than
+    ``MIN_REGION_TRIANGLES`` triangles and their mean area is below ``SMALL_FRACTION`` h^2 / 2
+    (half a patch of a gridded cell; h = ``edge_m``).  An authored face of one or two triangles
+    (a box's side, a room's wall) never is, however thin, nor is a polygon triangulated into
+    triangles about the patch size or larger.
+
+    Returns
+    -------
+    ndarray (T,), bool
+    """
+    c = np.asarray(corners_m, dtype=np.float64).reshape(-1, 3, 3)
+    T = len(c)
+    if T <= MIN_REGION_TRIANGLES or max_angle_deg <= 0:
+        return np.zeros(T, dtype=bool)
+    nrm = triangle_normals(c)
+    gid = _row_ids(np.asarray(group, dtype=np.int64).reshape(T, -1))
+    a, b = _welded_edges(c, eps_m)
+    ok = (gid[a] == gid[b]) & (np.einsum("ij,ij->i", nrm[a], nrm[b]) >= np.cos(np.radians(max_angle_deg)))
+    region = _components(T, a[ok], b[ok])
+    count = np.bincount(region)
+    area = np.bincount(region, weights=triangle_areas(c))
+    fine = (count > MIN_REGION_TRIANGLES) & (area < count * SMALL_FRACTION * 0.5 * edge_m ** 2)
+    return fine[region]
 
 
 def rotate_directions(dirs: np.ndarray, from_n: np.ndarray, to_n: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .mesh import find_parallelograms
+from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
 from .quality import Quality
 from .sampling import triangle_areas
 from .scene import Scene
@@ -87,9 +87,10 @@ class MemoryEstimate:
                 f"{self.bytes_by_stage[big] / _GIB:.1f} GiB; form-factor rays {self.rays.get('form_factors', 0):.3g})")
 
 
-def count_patches(scene: Scene, edge_m: float) -> int:
+def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.0) -> int:
     """Exact number of patches :func:`luxsim.mesh.mesh_scene` makes at patch edge ``edge_m``
-    (front patches plus two-sided twins), without building them."""
+    (front patches plus two-sided twins), without building them (the clusters of small
+    triangles, docs/clustering.md, are found as the mesher finds them)."""
     s = scene.surfaces
     if s.n_triangles == 0:
         return 0
@@ -97,6 +98,14 @@ def count_patches(scene: Scene, edge_m: float) -> int:
     area = triangle_areas(corners)
     extent = float(np.linalg.norm(np.ptp(s.vertices_m, axis=0)))
     idx = np.flatnonzero(np.isfinite(area) & (area > 1e-14 * max(extent, 1e-9) ** 2))
+    n_cl = 0.0
+    if cluster_max_angle_deg > 0:
+        _, m_src, m_lab, _, l_src = cluster_parts(scene, corners, idx, edge_m, cluster_max_angle_deg,
+                                              1e-9 * max(extent, 1e-9))
+        if len(m_lab):
+            first = np.searchsorted(m_lab, np.arange(int(m_lab.max()) + 1))
+            n_cl = float(np.sum(1 + s.two_sided[m_src[first]])) + float(np.sum(1 + s.two_sided[l_src]))
+            idx = np.setdiff1d(idx, np.union1d(m_src, l_src))
     quads, q_parent, used = find_parallelograms(corners[idx], s.material_index[idx] * 2 + s.two_sided[idx],
                                                 s.prim_index[idx])
     rest = corners[idx[~used]]
@@ -110,7 +119,7 @@ def count_patches(scene: Scene, edge_m: float) -> int:
         nv = np.maximum(1.0, np.ceil(np.linalg.norm(quads[:, 3] - quads[:, 0], axis=1) / edge_m - 1e-9))
         two_q = s.two_sided[idx[q_parent]]
         n += float(np.sum(2.0 * nu * nv * (1 + two_q)))
-    return int(min(n, 2 ** 62))
+    return int(min(n + n_cl, 2 ** 62))
 
 
 def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, bands: int = 1) -> MemoryEstimate:
@@ -130,7 +139,7 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     -------
     MemoryEstimate
     """
-    n_uniform = count_patches(scene, edge_m)
+    n_uniform = count_patches(scene, edge_m, q.cluster_max_angle_deg if q.form_factor_method != "analytic" else 0.0)
     n_front = n_uniform
     N = int(n_uniform * (1.0 + 3.0 * ADAPTIVE_SPLIT_SHARE) ** q.adaptive_levels)
     J = max(1, len(scene.luminaires))

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cluster import cluster_labels
+from .cluster import SMALL_FRACTION, cluster_labels, fine_regions
 from .sampling import points_on_triangles, triangle_areas, triangle_normals
 from .scene import Scene
 
 __all__ = ["Patches", "mesh_scene", "refine_patches", "adaptive_subdivision", "patch_edge_for", "subdivide_triangles", "find_parallelograms",
-           "subdivide_parallelograms", "patch_points", "anchor_points"]
+           "subdivide_parallelograms", "patch_points", "anchor_points", "cluster_parts"]
 
 
 @dataclass
@@ -199,7 +199,7 @@ def mesh_scene(scene: Scene, max_edge_m: float, cluster_max_angle_deg: float = 0
     idx = np.flatnonzero(good)
     members = np.zeros(0, np.int64)
     if cluster_max_angle_deg > 0:
-        members, m_src, m_lab, loose, l_src = _clusters(scene, corners, idx, max_edge_m, cluster_max_angle_deg,
+        members, m_src, m_lab, loose, l_src = cluster_parts(scene, corners, idx, max_edge_m, cluster_max_angle_deg,
                                                          1e-9 * max(extent, 1e-9))
         if len(members):
             idx = np.setdiff1d(idx, np.union1d(m_src, l_src))
@@ -219,7 +219,7 @@ def mesh_scene(scene: Scene, max_edge_m: float, cluster_max_angle_deg: float = 0
     return _assemble(scene, sub[order], parent[order], n_bad, members, m_src, m_lab)
 
 
-def _clusters(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float, max_angle_deg: float,
+def cluster_parts(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float, max_angle_deg: float,
               eps_m: float) -> tuple[np.ndarray, ...]:
     """The clustered part of a mesh (docs/clustering.md).
 
@@ -233,17 +233,12 @@ def _clusters(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float,
         Pieces of clustered sources that joined no cluster (they become patches of their own).
     l_src : ndarray (L,)
     """
-    from .cluster import SMALL_FRACTION
     s = scene.surfaces
     small = SMALL_FRACTION * edge_m
     empty = (np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3, 3)),
              np.zeros(0, np.int64))
-    group = s.material_index[idx] * 2 + s.two_sided[idx]
-    quads, i_q, j_q, used = _pair_parallelograms(corners[idx], group, s.prim_index[idx])
-    side = np.maximum(np.linalg.norm(quads[:, 1] - quads[:, 0], axis=1), np.linalg.norm(quads[:, 3] - quads[:, 0], axis=1))
-    cand = ~used & (triangle_areas(corners[idx]) < 0.5 * SMALL_FRACTION * edge_m ** 2)
-    cand[i_q[side < small]] = True
-    cand[j_q[side < small]] = True
+    group = np.stack([s.material_index[idx] * 2 + s.two_sided[idx], s.prim_index[idx]], 1)
+    cand = fine_regions(corners[idx], group, edge_m, max_angle_deg, eps_m)
     lum_paths = {l.path for l in scene.luminaires}
     if lum_paths:  # emitters and luminous openings stay as they are
         lum_prim = np.array([p in lum_paths for p in s.prim_paths], dtype=bool)

@@ -268,7 +268,7 @@ class Results:
 def _patch_corners(internals: dict):
     """Corners of the solved patches (for the plan under the isolux plots), or None."""
     patches = internals.get("patches")
-    return None if patches is None else patches.corners_m
+    return None if patches is None else patches.as_elements()[0].corners_m  # clusters: their triangles
 
 
 def _luminaire_positions(luminaires: list[dict]):

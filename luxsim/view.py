@@ -254,7 +254,9 @@ def render_view(results: "Results", camera: Camera, width: int = 320, height: in
     origins, dirs = primary_rays(camera, W, H)
     caster = RayCaster(patches.ray_triangles())
     tri, dist = caster.intersect(origins, dirs)
-    patch = resolve_hits(patches, tri, dirs)
+    elements, el_patch = patches.as_elements()  # clusters (docs/clustering.md): the triangle hit
+    el = resolve_hits(elements, tri, dirs)
+    patch = np.where(el >= 0, el_patch[np.maximum(el, 0)], -1)
     lum_idx, lum_dist, lum_L = _luminaire_hits(scene.luminaires, origins, dirs)
     sees_lum = (lum_idx >= 0) & (lum_dist < dist)
     patch[sees_lum] = -1
@@ -268,8 +270,9 @@ def render_view(results: "Results", camera: Camera, width: int = 320, height: in
     hit = np.flatnonzero(patch >= 0)
     if len(hit):
         p = patch[hit]
+        eh = el[hit]
         x = origins[hit] + dirs[hit] * dist[hit, None]
-        n = patches.normals[p]
+        n = elements.normals[eh]
         Ed = np.zeros(len(hit))
         sd = np.zeros(len(hit))
         for s in range(0, len(hit), _PIXEL_CHUNK):  # bounded memory
@@ -280,9 +283,9 @@ def render_view(results: "Results", camera: Camera, width: int = 320, height: in
         incident = results.internals["irradiance_lux"].sum(axis=1)
         B = results.internals["radiosity_lm_m2"].sum(axis=1)
         E_ind_patch = incident - results.internals["direct_lux"].sum(axis=1)
-        shading = vertex_shading(patches)
-        bary = barycentric(patches.corners_m[p], x)
-        g = shading.interpolate(shading.vertex_values(E_ind_patch), p, bary)
+        shading = vertex_shading(elements)
+        bary = barycentric(elements.corners_m[eh], x)
+        g = shading.interpolate(shading.vertex_values(E_ind_patch[el_patch]), eh, bary)
         Ei = g if interpolation == "gouraud" else E_ind_patch[p]
         E[hit] = Ed + Ei
         sig_ff = patch_indirect_sigma(results)

@@ -148,6 +148,8 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), n)
         ok = (j >= 0) & (j != i + s)
+        if patches.clustered:  # a concave cluster sees itself (F_ii > 0); a triangle never does
+            ok |= (j == i + s) & patches.is_cluster[j.clip(0)]
         blk = sp.coo_matrix((np.full(int(ok.sum()), 1.0 / n), (i[ok], j[ok])), shape=(m, N)).tocsr()
         blk.sum_duplicates()
         blocks.append(blk)

@@ -156,6 +156,8 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), P)
         ok = (j >= 0) & (j != i + s)
+        if patches.clustered:  # a concave cluster sees itself (F_ii > 0); a triangle never does
+            ok |= (j == i + s) & patches.is_cluster[j.clip(0)]
         w = np.tile(dF, m)[ok]
         blk = sp.coo_matrix((w, (i[ok], j[ok])), shape=(m, N)).tocsr()
         blk.sum_duplicates()

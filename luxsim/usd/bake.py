@@ -134,11 +134,12 @@ def _hide_original(stage, path: str, UsdGeom) -> str | None:
 def _bake_surfaces(stage, results: "Results", mpu: float, Sdf, UsdGeom, Vt) -> tuple[list[str], list[str]]:
     scene, patches = results.internals["scene"], results.internals["patches"]
     table = results.patch_table
+    patches, el = patches.as_elements()  # a cluster (docs/clustering.md) is baked as its triangles
     shading = vertex_shading(patches)
-    E_v = shading.vertex_values(np.asarray(table["illuminance_lux"], dtype=np.float64))
-    L_p = np.asarray(table["luminance_cd_m2"], dtype=np.float64)
+    E_v = shading.vertex_values(np.asarray(table["illuminance_lux"], dtype=np.float64)[el])
+    L_p = np.asarray(table["luminance_cd_m2"], dtype=np.float64)[el]
     L_v = shading.vertex_values(L_p)
-    rgb_v = shading.vertex_values(_patch_colour(results))
+    rgb_v = shading.vertex_values(_patch_colour(results)[el])
     L_w = log_average(L_p, patches.areas_m2)
     display = tone_map(L_v, L_w)[:, None] * rgb_v
     baked, hidden = [], []
