@@ -180,17 +180,27 @@ def cluster_labels(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_
         s1, s2 = _welded_edges(np.asarray(source_corners_m, dtype=np.float64), eps_m)
         src_edges = (np.concatenate([s1, s2]), np.concatenate([s2, s1]))
 
-    def links(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Neighbouring pieces of equal key whose normals differ by at most the angle."""
+    def links(k: np.ndarray, sub: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbouring pieces of equal key whose normals differ by at most the angle (among the
+        pieces ``sub`` only, indices into it, when given)."""
         a, b = shared
+        if sub is not None:
+            pos = np.full(len(cc), -1, dtype=np.int64)
+            pos[sub] = np.arange(len(sub))
+            both = (pos[a] >= 0) & (pos[b] >= 0)
+            a, b = pos[a[both]], pos[b[both]]
+            k_, n_ = k[sub], nrm[sub]
+        else:
+            k_, n_ = k, nrm
         if src is not None:
-            sa, sb = _source_links(src, k, src_edges)
+            sa, sb = _source_links(src if sub is None else src[sub], k_, src_edges)
             a, b = np.concatenate([a, sa]), np.concatenate([b, sb])
-        ok = (k[a] == k[b]) & (np.einsum("ij,ij->i", nrm[a], nrm[b]) >= cos_max)
+        ok = (k_[a] == k_[b]) & (np.einsum("ij,ij->i", n_[a], n_[b]) >= cos_max)
         return a[ok], b[ok]
 
     # smooth regions (connected, one group), each gridded into cells of about h fitted to its extent
-    region = _components(len(cc), *links(gid))
+    region_links = links(gid)
+    region = _components(len(cc), *region_links)
     R = int(region.max()) + 1
     lo = np.full((R, 3), np.inf)
     hi = np.full((R, 3), -np.inf)
@@ -220,12 +230,16 @@ def cluster_labels(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_
         axis = np.linalg.eigh(cov)[1][:, :, -1]                          # main axis of each spread
         side = np.einsum("ij,ij->i", d, axis[lab]) > 0
         key = _row_ids(np.stack([key, 2 * lab + (side & wide[lab])], 1))
-        lab = _components(len(cc), *links(key))
+        sub = np.flatnonzero(wide[lab])  # only the wide clusters' pieces are relabelled
+        sub_lab = _components(len(sub), *links(key, sub))
+        lab = lab.copy()
+        lab[sub] = n + sub_lab
+        lab = np.unique(lab, return_inverse=True)[1].reshape(-1)
         n = int(lab.max()) + 1
         mean, spread = normal_spread_deg(nrm, area, lab, n)
     # a lone triangle cut off by the cell grid (touching its cell only at a corner) joins a
     # neighbouring cluster of its region
-    a, b = links(region)
+    a, b = region_links
     a, b = np.concatenate([a, b]), np.concatenate([b, a])
     lone = np.bincount(lab, minlength=n)[lab] == 1
     sel = lone[a] & ~lone[b]

@@ -234,6 +234,22 @@ def cluster_parts(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: fl
     l_src : ndarray (L,)
     """
     s = scene.surfaces
+    key = (id(s.vertices_m), id(s.triangles), hash(np.asarray(idx).tobytes()), float(edge_m), float(max_angle_deg),
+           float(eps_m))
+    if _CLUSTER_CACHE and _CLUSTER_CACHE[0][0] == key:  # the memory guard's count, then the mesh
+        return _CLUSTER_CACHE[0][2]
+    out = _cluster_parts(scene, corners, idx, edge_m, max_angle_deg, eps_m)
+    _CLUSTER_CACHE[:] = [(key, (s.vertices_m, s.triangles), out)]  # keeps the ids alive
+    return out
+
+
+#: One entry: (key, the arrays the key's ids name, the result) of the last :func:`cluster_parts`.
+_CLUSTER_CACHE: list = []
+
+
+def _cluster_parts(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float, max_angle_deg: float,
+                   eps_m: float) -> tuple[np.ndarray, ...]:
+    s = scene.surfaces
     small = SMALL_FRACTION * edge_m
     empty = (np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3, 3)),
              np.zeros(0, np.int64))
