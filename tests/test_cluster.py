@@ -195,3 +195,52 @@ def test_cluster_angle_knob_is_checked():
     with pytest.raises(InputError, match="--cluster-max-angle"):
         get_quality("draft", cluster_max_angle_deg=90.0)
     assert get_quality("reference").cluster_max_angle_deg == 0.0
+
+
+def test_clustered_floor_renders_and_bakes_as_its_triangles(tmp_path):
+    """A USD room whose floor is 20 000 triangles: pixels straight above floor sensors report the
+    sensors' illuminance within the pixel's stated error + the sensor's ci95 (luxsim/view.py
+    finds the element hit); the baked floor is the 20 000 triangles and its Gouraud mean equals
+    the patch solution's area mean on the floor (the construction keeps it exactly)."""
+    from pxr import Usd, UsdGeom
+
+    from luxsim.camera import Camera
+    from luxsim.view import render_view
+    from usdtools import box_room, mesh, new_stage, rect_light, sensors
+
+    path = tmp_path / "fine_floor.usda"
+    stage = new_stage(path)
+    box_room(stage, "/World/Room", (4, 3, 2.8))
+    fl = fine_floor(1.0, 100)  # 1 m x 1 m of 20 000 triangles, 1 mm above the room's floor
+    pts = fl.vertices_m + [1.5, 1.0, 0.001]
+    mesh(stage, "/World/Rug", pts, [3] * len(fl.triangles), fl.triangles.ravel(), reflectance=0.3)
+    rect_light(stage, "/World/Lamp", (2, 1.5, 2.7), 0.6, 0.6, flux=3000.0)
+    sp = [(x, y, 0.001) for x in (1.7, 2.2) for y in (1.2, 1.8)]
+    sensors(stage, "/World/OnRug", sp, [(0, 0, 1)] * len(sp))
+    stage.GetRootLayer().Save()
+    baked = luxsim.bake(str(path), tmp_path / "OUT.usda", quality="draft", seed=3)
+    res = baked.results
+    p = res.internals["patches"]
+    rug = res.surfaces.index(next(s for s in res.surfaces if s["path"] == "/World/Rug"))
+    on_rug = (p.prim_index == rug) & (np.arange(p.n) < p.n_front)
+    assert p.is_cluster[on_rug].all() and on_rug.sum() < 40
+    g = res.grid("/World/OnRug")
+    for k, x in enumerate(g.points_m):
+        cam = Camera(position_m=x + [0, 0, 1.0], forward=[0, 0, -1], up=[0, 1, 0], tan_half_h=0.01, tan_half_v=0.01)
+        one = render_view(res, cam, 1, 1)
+        assert one.patch[0, 0] >= 0 and on_rug[one.patch[0, 0]]
+        diff = abs(one.illuminance_lux[0, 0] - g.illuminance_lux[k])
+        assert diff <= one.illuminance_error_lux[0, 0] + g.ci95_lux[k], (k, one.illuminance_lux[0, 0], g.illuminance_lux[k])
+    st = Usd.Stage.Open(str(baked.layer))
+    prim = next(q for q in Usd.PrimRange(st.GetPseudoRoot()) if q.IsA(UsdGeom.Mesh) and q.HasRelationship("luxsim:sourcePrim")
+                and str(q.GetRelationship("luxsim:sourcePrim").GetTargets()[0]) == "/World/Rug")
+    m = UsdGeom.Mesh(prim)
+    idx = np.asarray(m.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
+    assert len(idx) == 20000
+    c = np.asarray(m.GetPointsAttr().Get(), dtype=np.float64)[idx]
+    a = 0.5 * np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1)
+    v = np.asarray(UsdGeom.PrimvarsAPI(prim).GetPrimvar("luxsim:illuminance").Get(), dtype=np.float64)
+    mean = float((a * v[idx].mean(axis=1)).sum() / a.sum())
+    t = res.patch_table
+    ref = float((p.areas_m2[on_rug] * t["illuminance_lux"][on_rug]).sum() / p.areas_m2[on_rug].sum())
+    assert mean == pytest.approx(ref, rel=1e-5)
