@@ -1,33 +1,31 @@
 """Clustering of input triangles much smaller than the patch size into patches of about the patch size.
 
 A finely tessellated surface (a 20 000-triangle rounded desk, a floor exported as a fine grid)
-would otherwise cost one patch per input triangle however small.  Here the small triangles of one
-prim, material and sidedness are grouped into clusters of about the patch edge ``h``:
+would otherwise cost one patch per input triangle however small.  Here (docs/clustering.md):
 
 1. candidates (:func:`fine_regions`): the triangles of finely tessellated smooth regions -- more
-   than ``MIN_REGION_TRIANGLES`` triangles of one group, connected, neighbours' normals within
-   ``max_angle_deg``, of mean area below ``SMALL_FRACTION`` h^2 / 2 -- not of a luminaire's own
-   prim (emitters and openings stay as they are); each is first split regularly to edges <=
-   ``SMALL_FRACTION`` * h (a long sliver becomes pieces).  Everything else is meshed as before
-   (gridded or split to edges <= h);
-2. smooth regions: connected sets (triangles sharing an edge, vertices welded at 1e-9 of the
-   scene extent; pieces of neighbouring sources count as neighbours) of one group whose
-   neighbours' normals differ by at most ``max_angle_deg``; each region's bounding box (of its
+   than ``MIN_REGION_TRIANGLES`` triangles of one group (prim, material, sidedness), connected by
+   shared edges (vertices welded), neighbours' normals within ``max_angle_deg``, of mean area
+   below ``SMALL_FRACTION`` h^2 / 2 -- not of a luminaire's own prim (emitters and openings stay as
+   they are).  The mesher splits each regularly to edges <= ``SMALL_FRACTION`` * h (a long sliver
+   becomes pieces); everything else is meshed as before (gridded or split to edges <= h);
+2. :func:`cluster_labels`: the pieces' smooth regions again (pieces of neighbouring sources count
+   as neighbours across the T-junctions the splitting made); each region's bounding box (of its
    centroids) is cut into ceil(extent / h) equal cells per axis, so no sliver of a cell is left;
-3. a cluster is a connected set of one region in one cell; a lone triangle (one the cell grid
-   cut off, touching its cell-mates only at a corner) joins a neighbouring cluster;
-4. where a cluster's normal spread (largest angle between a member's normal and the cluster's
-   area-weighted mean normal) exceeds ``max_angle_deg``, it is halved across the main axis of its
-   members' normals (the largest eigenvector of their area-weighted covariance) and step 3
-   repeated, up to ``MAX_SPLIT_ROUNDS`` times;
-   members of a cluster still beyond the angle become patches of their own, and so do the pieces
-   of a cluster made of one source triangle only (that triangle is meshed as before), so a scene
-   without neighbouring small triangles is meshed exactly as without clustering.
+3. a cluster is a connected set of one region in one cell; a lone piece (one the cell grid cut
+   off, touching its cell-mates only at a corner) joins a neighbouring cluster;
+4. normal spread = the largest angle between a member's normal and the cluster's area-weighted
+   mean normal.  Its bound: ``max_angle_deg`` for a cluster of at least a patch's area h^2/2,
+   min(``MAX_SPREAD_DEG``, ``max_angle_deg`` * (h^2/2) / area) for a smaller one.  A cluster beyond
+   its bound is halved across the main axis of its members' normals (the largest eigenvector of
+   their area-weighted covariance) and step 3 repeated, up to ``MAX_SPLIT_ROUNDS`` times; members
+   of a cluster still beyond it become patches of their own.  The mesher also dissolves a cluster
+   made of the pieces of one source triangle (that triangle is meshed as before), so a scene
+   without finely tessellated surfaces is meshed exactly as without clustering.
 
 A cluster is one patch: area = the sum of its members' areas, normal = the area-weighted mean,
 centroid = the area centroid; its members stay its geometry (rays hit them, points are drawn on
-them with their own normals).  A coplanar cluster is exact; a curved one has a normal spread of
-at most ``max_angle_deg`` (stated in docs/clustering.md).  ``max_angle_deg = 0`` turns clustering off.
+them with their own normals).  ``max_angle_deg = 0`` turns clustering off.
 """
 
 from __future__ import annotations
@@ -38,19 +36,17 @@ from scipy.sparse.csgraph import connected_components
 
 from .sampling import triangle_areas, triangle_normals
 
-__all__ = ["SMALL_FRACTION", "DEFAULT_MAX_ANGLE_DEG", "cluster_labels", "fine_regions", "normal_spread_deg",
-           "rotate_directions"]
+__all__ = ["SMALL_FRACTION", "MAX_SPREAD_DEG", "MIN_REGION_TRIANGLES", "cluster_labels", "fine_regions",
+           "normal_spread_deg", "rotate_directions"]
 
-#: Triangles whose longest edge is below this fraction of the patch edge are clustered.
+#: Regions of mean triangle area below SMALL_FRACTION h^2/2 are clustered; pieces have edges <= SMALL_FRACTION h.
 SMALL_FRACTION = 0.5
 #: A smooth region of at most this many triangles is never clustered (an authored face).
 MIN_REGION_TRIANGLES = 2
 #: Rounds of halving a cluster whose normals spread too wide (each about halves the spread).
 MAX_SPLIT_ROUNDS = 8
-#: Spread no cluster exceeds, however small, degrees: even a tiny cluster stays within half a right angle of its mean.
+#: Spread no cluster exceeds however small, degrees (half a right angle from its mean).
 MAX_SPREAD_DEG = 45.0
-#: Default largest normal spread of a cluster, degrees (the ``cluster_max_angle_deg`` knob).
-DEFAULT_MAX_ANGLE_DEG = 25.0
 
 
 def _row_ids(rows: np.ndarray) -> np.ndarray:
@@ -141,13 +137,14 @@ def cluster_labels(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_
     Parameters
     ----------
     corners_m : ndarray (T, 3, 3)
-        Non-degenerate candidate triangles (the mesher's choice: small ones), metres.
+        Non-degenerate candidate triangles (pieces of :func:`fine_regions`' triangles), metres.
     group : ndarray (T,) or (T, G), int
         Triangles cluster only within one group (prim, material, sidedness).
     edge_m : float
         Patch edge h, metres: the grid cell of the clusters.
     max_angle_deg : float
-        Largest normal spread of a cluster, degrees (0: no clustering).
+        Largest normal spread of a patch-sized cluster, degrees (0: no clustering); smaller
+        clusters may spread more, up to ``MAX_SPREAD_DEG`` (see the module docstring).
     eps_m : float
         Vertex welding distance, metres.
     source : ndarray (T,), int, optional
