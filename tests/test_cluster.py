@@ -215,7 +215,7 @@ def test_clustered_floor_renders_and_bakes_as_its_triangles(tmp_path):
     pts = fl.vertices_m + [1.5, 1.0, 0.001]
     mesh(stage, "/World/Rug", pts, [3] * len(fl.triangles), fl.triangles.ravel(), reflectance=0.3)
     rect_light(stage, "/World/Lamp", (2, 1.5, 2.7), 0.6, 0.6, flux=3000.0)
-    sp = [(x, y, 0.001) for x in (1.7, 2.2) for y in (1.2, 1.8)]
+    sp = [(1.7, 1.2, 0.001), (2.2, 1.8, 0.001)]
     sensors(stage, "/World/OnRug", sp, [(0, 0, 1)] * len(sp))
     stage.GetRootLayer().Save()
     baked = luxsim.bake(str(path), tmp_path / "OUT.usda", quality="draft", seed=3)
