@@ -142,6 +142,8 @@ def patch_texture_rgb(scene: Scene, patches: Patches) -> PatchTextures:
     -------
     PatchTextures
     """
+    if patches.clustered and patches.is_cluster.any():
+        return _cluster_texture_rgb(scene, patches)
     n = patches.n
     s = scene.surfaces
     out = PatchTextures(np.zeros(n, bool), np.full((n, 3), np.nan), np.zeros((n, 3)), np.zeros(n, np.int64))
@@ -210,6 +212,36 @@ def patch_texture_rgb(scene: Scene, patches: Patches) -> PatchTextures:
         out.textured[sel] = True
         out.rgb[sel] = rgb
         out.rgb_error[sel] = err
+    return out
+
+
+def _cluster_texture_rgb(scene: Scene, patches: Patches) -> PatchTextures:
+    """The lookup for patches some of which are clusters of input triangles (docs/clustering.md):
+    each element (a member triangle, or a plain patch itself) is looked up on its own source
+    triangle, and a patch's RGB, error and sample count are its elements' area-weighted means
+    (error: the area-weighted mean of the elements' errors, a bound on the mean's error) and sum."""
+    from types import SimpleNamespace
+    ep = patches.element_patch
+    plain = ~patches.is_cluster[ep]
+    partner = np.full(len(ep), -1, np.int64)
+    if patches.surface_partner is not None:
+        partner[plain] = patches.surface_partner[ep[plain]]
+    elements = SimpleNamespace(n=len(ep), clustered=False, corners_m=patches.element_corners_m,
+                               material_index=patches.material_index[ep], prim_index=patches.prim_index[ep],
+                               surface_triangle=patches.element_source, surface_partner=partner)
+    eo = patch_texture_rgb(scene, elements)  # type: ignore[arg-type]
+    n = patches.n
+    w = np.where(eo.textured, patches.element_areas_m2, 0.0)
+    wsum = np.bincount(ep, weights=w, minlength=n)
+    out = PatchTextures(wsum > 0, np.full((n, 3), np.nan), np.zeros((n, 3)),
+                        np.bincount(ep, weights=eo.samples, minlength=n).astype(np.int64), eo.warnings)
+    t = out.textured
+    for c in range(3):
+        rgb = np.bincount(ep, weights=w * np.nan_to_num(eo.rgb[:, c]), minlength=n)
+        err = np.bincount(ep, weights=w * eo.rgb_error[:, c], minlength=n)
+        out.rgb[t, c] = rgb[t] / wsum[t]
+        out.rgb_error[t, c] = err[t] / wsum[t]
+    out.samples[~t] = 0
     return out
 
 

@@ -364,3 +364,39 @@ def test_uniform_texture_coordinates(tmp_path):
     pt = patch_texture_rgb(sc, mesh_scene(sc, 0.25))
     assert pt.textured.all()
     np.testing.assert_allclose(pt.rgb, _srgb(WHITE), rtol=1e-6)
+
+
+
+def test_clustered_fine_floor_gets_its_members_area_mean(tmp_path):
+    """A 2 m floor of 40 x 40 quads (3 200 triangles, far smaller than the 0.5 m patch edge) is
+    clustered into patches of several triangles (docs/clustering.md); each cluster's reflectance
+    is the area mean over its members.  The texture is a float ramp in s (raw colour space), the
+    floor spans s = 0.25 .. 0.75 (no clamped ends), so bilinear lookup is linear in x and the
+    mean over any set of triangles is the ramp at their area centroid: rho(x) = 0.2 + 0.3 x / 2."""
+    W = 256
+    ramp = (np.arange(W) + 0.5) / W                                  # texel centres' s
+    img = np.repeat((0.2 + 0.3 * (ramp - 0.25) / 0.5)[None, :, None], 8, axis=0).repeat(3, axis=2)
+    exr = str(tmp_path / "ramp.exr")
+    out = oiio.ImageOutput.create(exr)
+    out.open(exr, oiio.ImageSpec(W, 8, 3, oiio.FLOAT))
+    out.write_image(np.ascontiguousarray(img, dtype=np.float32))
+    out.close()
+    st = new_stage(tmp_path / "fine.usda")
+    k = 40
+    xs = np.linspace(0.0, 2.0, k + 1)
+    pts = [(x, y, 0.0) for y in xs for x in xs]
+    idx = [v for j in range(k) for i in range(k)
+           for v in (j * (k + 1) + i, j * (k + 1) + i + 1, (j + 1) * (k + 1) + i + 1, (j + 1) * (k + 1) + i)]
+    m = mesh(st, "/World/Floor", pts, [4] * (k * k), idx)
+    UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, "vertex").Set(
+        [Gf.Vec2f(0.25 + x / 4.0, 0.25 + y / 4.0) for (x, y, _) in pts])
+    bind(m, _material(st, "/World/Looks/Ramp", exr, space="raw"))
+    st.GetRootLayer().Save()
+    scene = read_stage(str(tmp_path / "fine.usda"))
+    patches = mesh_scene(scene, 0.5, cluster_max_angle_deg=25.0)
+    cl = patches.is_cluster
+    assert cl.sum() >= 4, "the fine floor must be clustered for this test"
+    pt = patch_texture_rgb(scene, patches)
+    assert pt.textured[: patches.n_front].all()
+    expected = 0.2 + 0.3 * patches.centroids_m[cl, 0] / 2.0
+    np.testing.assert_allclose(pt.rgb[cl, 0], expected, rtol=1e-5)  # float32 texels
