@@ -11,7 +11,13 @@ Closed forms (one luminaire, no reflection, ``-ab 0``):
 * a rotated photometric web seen as a point: ``E = I(frame^T (-w)) cos(theta) / d^2``;
 * inter-reflection (``-ab 50``) in a closed cube of uniform rho with a point at its centre: every
   face receives the same flux, so the floor-average inter-reflected illuminance is
-  ``rho Phi / (S (1 - rho))``.
+  ``rho Phi / (S (1 - rho))``;
+* luminous openings (docs/luminaire-openings.md, docs/radiance.md): a panel of reflectance
+  rho_o hanging in a closed cube of reflectance rho: every lumen is absorbed once, so
+  ``rho Phi = (1 - rho) int_walls E_ind + (1 - rho_o) int_opening E_ind`` (both sides of the opening;
+  exact, a 5 x 5 Gauss rule per face); with rho_o = rho the mean inter-reflected illuminance over
+  walls and opening is ``rho Phi / (A (1 - rho))``; a reflecting opening's cover leaves the
+  direct light of its luminaire exact.
 """
 
 from __future__ import annotations
@@ -27,8 +33,9 @@ from scenes import box_surfaces, disk_emitter, point_source, rect_emitter, scene
 
 from luxsim.errors import InputError
 from luxsim.export import export_radiance, radiance_value, run_radiance
-from luxsim.export.radiance import (DIRECT_OPTIONS, HOUSING_OFFSET_M, POINT_RADIUS_M, RADIANCE_EFFICACY_LM_PER_W,
-                                    opaque_luminaires)
+from luxsim.export.radiance import (COVER_OFFSET_M, DIRECT_OPTIONS, POINT_RADIUS_M, RADIANCE_EFFICACY_LM_PER_W,
+                                    cover_coefficients)
+from luxsim.luminaires.openings import with_openings
 from luxsim.scene import Luminaire, SensorGrid
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "luxsim" / "examples"
@@ -53,6 +60,10 @@ TOL_OFFICE = 1e-3
 #: Closed cube, floor-average inter-reflected light vs rho Phi / (S (1 - rho)), 16 x 16 floor
 #: sensors (a midpoint rule over the floor): measured Radiance +0.19 %, luxsim draft +0.41 %.
 TOL_CUBE = 1e-2
+#: Hanging panel in a closed cube, the absorption balance (module docstring): a 5 x 5 Gauss rule per
+#: face and 4 x 4 on each side of the opening; measured +0.14 % (black opening), +0.20 % (rho_o = rho)
+#: at -ab 20 -ad 256.  The black opening's back alone absorbs 2.1 % of rho Phi, its front 10.6 %.
+TOL_OPENING = 7.5e-3
 
 SENSORS = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.5, 0.4, 0.0], [1.2, -0.7, 0.0], [-2.0, 1.5, 0.0]])
 HEIGHT = 2.0
@@ -113,14 +124,18 @@ def test_exported_files_parse_and_carry_the_scene(tmp_path):
     sc = scene(box_surfaces((8.0, 8.0, 8.0), origin=(-4.0, -4.0, -3.0)), [rect, pt],
                [SensorGrid("/Grid", SENSORS, [[0.0, 0.0, 1.0]])], rho=0.35)
     e = export_radiance(sc, tmp_path / "rad")
-    assert e.n_polygons == sc.surfaces.n_triangles == 12 and e.n_light_polygons == 1 and e.n_light_spheres == 1
+    # the box's 12 triangles and the rect's black opening (2 triangles, luxsim's own surfaces)
+    opened = with_openings(sc)
+    assert sc.surfaces.n_triangles == 12 and e.n_polygons == opened.surfaces.n_triangles == 14
+    assert e.n_light_polygons == 1 and e.n_light_spheres == 1 and e.n_cover_polygons == 0
 
     geo = primitives((tmp_path / "rad" / "geometry.rad").read_text())
-    assert len(geo) == sc.surfaces.n_triangles and all(p[1] == "polygon" for p in geo)
+    assert len(geo) == 14 and all(p[1] == "polygon" for p in geo)
     corners = np.array([p[4] for p in geo]).reshape(-1, 3, 3)
-    assert np.allclose(np.sort(corners.reshape(-1, 9), axis=0), np.sort(sc.surfaces.corners().reshape(-1, 9), axis=0))
+    assert np.allclose(np.sort(corners.reshape(-1, 9), axis=0), np.sort(opened.surfaces.corners().reshape(-1, 9), axis=0))
     mats = {p[2]: p for p in primitives((tmp_path / "rad" / "materials.rad").read_text())}
     assert mats["mat0_1s"][1] == "mixfunc" and mats["mat0_2s"][4] == [0.35, 0.35, 0.35, 0.0, 0.0]
+    assert mats["mat1_2s"][4] == [0.0] * 5  # the opening: two-sided, black (luxsim:reflectance default 0)
 
     lums = primitives((tmp_path / "rad" / "luminaires.rad").read_text())
     by_name = {p[2]: p for p in lums}
@@ -141,7 +156,7 @@ def test_exported_files_parse_and_carry_the_scene(tmp_path):
     assert "oconv materials.rad luminaires.rad geometry.rad" in run_sh and "rtrace -I -h" in run_sh
     assert "179*(0.265*$1+0.67*$2+0.065*$3)" in run_sh
     man = json.loads((tmp_path / "rad" / "manifest.json").read_text())
-    assert man["grids"] == [{"path": "/Grid", "sensors": 5}] and man["counts"]["polygons"] == 12
+    assert man["grids"] == [{"path": "/Grid", "sensors": 5}] and man["counts"]["polygons"] == 14
 
 
 def test_photometric_web_is_written_on_its_own_nodes(tmp_path):
@@ -174,19 +189,51 @@ def test_unknown_luminaire_kind_is_an_input_error_naming_the_prim(tmp_path):
     assert not (tmp_path / "rad").exists()
 
 
-def test_opaque_luminaires_adds_black_housings_behind_the_emitters(tmp_path):
+def test_openings_are_written_as_luxsim_models_them(tmp_path):
+    """The office's five photometric panels: each opening a two-sided black polygon pair a gap
+    behind its emitter, exactly luxsim's opening surfaces; no cover, no warning about openings."""
     import luxsim
     sc = luxsim.read_stage(EXAMPLES / "office.usda")
-    warned = export_radiance(sc, tmp_path / "bare").warnings
-    housed = opaque_luminaires(sc)
-    assert sc.surfaces.n_triangles == 24 and housed.surfaces.n_triangles == 24 + 2 * len(sc.luminaires)
-    new = housed.surfaces.corners()[24:]
-    assert np.allclose(new, np.concatenate([lum.triangles_m for lum in sc.luminaires]) + [0.0, 0.0, HOUSING_OFFSET_M])
-    assert housed.materials[-1].reflectance == 0.0 and np.all(housed.surfaces.material_index[24:] == len(sc.materials))
-    assert not housed.surfaces.two_sided[24:].any()
-    assert housed.surfaces.prim_paths[-1] == "/World/Lights/WallWasher/housing"
-    assert any("opaque_luminaires" in w for w in warned)
-    assert not any("opaque_luminaires" in w for w in export_radiance(housed, tmp_path / "housed").warnings)
+    e = export_radiance(sc, tmp_path / "rad")
+    opened = with_openings(sc)
+    assert sc.surfaces.n_triangles == 24 and e.n_polygons == opened.surfaces.n_triangles == 24 + 2 * len(sc.luminaires)
+    assert e.n_cover_polygons == 0 and not any("not geometry" in w for w in e.warnings)
+    text = (tmp_path / "rad" / "geometry.rad").read_text()
+    mats = {p[2]: p for p in primitives((tmp_path / "rad" / "materials.rad").read_text())}
+    for lum in opened.luminaires:
+        k = next(i for i, m in enumerate(opened.materials) if m.name.startswith(lum.path + " "))
+        block = text.split(f"# {lum.path}: ", 1)[1].split("\n#", 1)[0]
+        polys = [p for p in primitives(block.split("\n", 1)[1]) if p[1] == "polygon"]
+        assert {p[0] for p in polys} == {f"mat{k}_2s"} and mats[f"mat{k}_2s"][4] == [0.0] * 5
+        got = np.array([p[4] for p in polys]).reshape(-1, 3, 3)
+        gap = float(np.mean(got[..., 2] - lum.triangles_m[..., 2]))  # the office's panels emit down
+        assert 0 < gap < 1e-4 and np.allclose(got, lum.triangles_m + [0.0, 0.0, gap], atol=1e-12)
+
+
+def test_reflecting_opening_gets_a_trans_cover_and_a_brighter_source(tmp_path):
+    import dataclasses
+    for rho_o, (c, t) in ((0.3, (1.0, 0.7)), (0.8, (1.6, 0.5))):
+        assert cover_coefficients(rho_o) == pytest.approx((c, t, c * t))
+        rect = dataclasses.replace(rect_emitter((0.0, 0.0, HEIGHT), (0.2, 0.3), flux_lm=1000.0, path="/Rect"), reflectance=rho_o)
+        e = export_radiance(black_world(rect), tmp_path / f"rad{rho_o}")
+        by = {p[2]: p for p in primitives((tmp_path / f"rad{rho_o}" / "luminaires.rad").read_text())}
+        L = 1000.0 / (np.pi * 0.2 * 0.3)
+        assert by["lux_lum0"][4] == pytest.approx([L / 179.0 / (c * t)] * 3, rel=1e-9)
+        assert by["lux_cover0"][1] == "trans" and by["lux_cover0"][4] == pytest.approx([c, c, c, 0, 0, t, 1])
+        cover = np.array(by["lux_cover0_q0"][4]).reshape(4, 3)
+        light = np.array(by["lux_lum0_q0"][4]).reshape(4, 3)
+        assert np.allclose(cover, light - [0.0, 0.0, COVER_OFFSET_M])  # in front of the down-facing emitter
+        assert e.n_cover_polygons == 1 and e.luminaires[0]["cover"]["transmission"] == pytest.approx(c * t)
+        assert c * (1 - t) == pytest.approx(rho_o)
+    with pytest.raises(ValueError):
+        cover_coefficients(0.0)
+
+
+def test_luminaire_that_luxsim_does_not_make_geometry_is_warned_about(tmp_path):
+    import dataclasses
+    rect = dataclasses.replace(rect_emitter((0.0, 0.0, HEIGHT), (0.2, 0.3), path="/Ghost"), reflectance=None)
+    e = export_radiance(black_world(rect), tmp_path / "rad")
+    assert e.n_polygons == 12 and any("/Ghost" in w and "not geometry" in w for w in e.warnings)
 
 
 def run_cli(*args):
@@ -214,7 +261,7 @@ def test_cli_unwritable_folder_exits_2_with_one_line(tmp_path):
 def test_cli_writes_the_office(tmp_path):
     r = run_cli("export", "radiance", str(EXAMPLES / "office.usda"), str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
-    assert "24 polygons" in r.stdout and "55 sensors" in r.stdout
+    assert "34 polygons" in r.stdout and "55 sensors" in r.stdout  # 24 + the five openings' 10
     assert {"materials.rad", "luminaires.rad", "geometry.rad", "luxsim.cal", "sensors.pts", "run.sh", "manifest.json",
             "web0.dat", "web1.dat"} <= {p.name for p in (tmp_path / "out").iterdir()}
 
@@ -324,3 +371,53 @@ def test_interreflection_in_a_closed_cube_against_the_closed_form(tmp_path, radi
     import luxsim
     E_lux = luxsim.solve(sc, quality="draft", seed=1).grids[0].illuminance_lux
     assert abs(np.mean(E_lux - direct) / closed - 1) < TOL_CUBE
+
+
+def test_reflecting_rect_light_direct_light_is_unchanged_by_its_cover(tmp_path, radiance):
+    """rho_o = 0.8 (the c > 1 cover): the source behind a cover transmitting 0.8 is 1 / 0.8 brighter."""
+    import dataclasses
+    flux, w, h = 2000.0, 0.6, 0.3
+    rect = dataclasses.replace(rect_emitter((0.0, 0.0, HEIGHT), (w, h), flux_lm=flux), reflectance=0.8)
+    E_rad = run_radiance(export_radiance(black_world(rect), tmp_path / "rad"), rtrace_options=DIRECT_ONLY)
+    E_ref = rect_closed_form(flux / (np.pi * w * h), (-w / 2, w / 2), (-h / 2, h / 2), HEIGHT)
+    assert np.abs(E_rad / E_ref - 1).max() < TOL_RECT, (E_rad, E_ref)
+
+
+def _gauss_face_grids(side: float, n: int, panel: float, z: float, n_panel: int):
+    """Sensors at n x n Gauss-Legendre points on each inner face of a cube [0, side]^3 (1 mm in
+    front, facing in) and n_panel x n_panel on each side of a horizontal panel at height z, with
+    the quadrature weights (m^2) of each group."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    u, v = (g.ravel() for g in np.meshgrid((x + 1) * side / 2, (x + 1) * side / 2, indexing="ij"))
+    lo, hi = np.full(u.size, 1e-3), np.full(u.size, side - 1e-3)
+    faces = [((lo, u, v), (1, 0, 0)), ((hi, u, v), (-1, 0, 0)), ((u, lo, v), (0, 1, 0)), ((u, hi, v), (0, -1, 0)),
+             ((u, v, lo), (0, 0, 1)), ((u, v, hi), (0, 0, -1))]
+    grids = [SensorGrid(f"/Face{k}", np.column_stack(p), [nn]) for k, (p, nn) in enumerate(faces)]
+    xp, wp = np.polynomial.legendre.leggauss(n_panel)
+    cp = (side - panel) / 2 + (xp + 1) * panel / 2
+    a, b = (g.ravel() for g in np.meshgrid(cp, cp, indexing="ij"))
+    grids += [SensorGrid("/Front", np.column_stack([a, b, np.full(a.size, z - 1e-3)]), [[0, 0, -1]]),
+              SensorGrid("/Back", np.column_stack([a, b, np.full(a.size, z + 1e-3)]), [[0, 0, 1]])]
+    return grids, np.outer(w, w).ravel() * (side / 2) ** 2, np.outer(wp, wp).ravel() * (panel / 2) ** 2
+
+
+@pytest.mark.parametrize("rho_o", [0.0, 0.5])
+def test_opening_absorbs_what_luxsim_says_in_a_closed_cube(tmp_path, radiance, rho_o):
+    """A 1 m panel (1000 lm) 0.3 m under the ceiling of a closed 2 m cube of rho = 0.5, its opening
+    black (luxsim's default) or of the walls' reflectance: Radiance's absorbed flux closes."""
+    import dataclasses
+    side, panel, z, flux, rho = 2.0, 1.0, 1.7, 1000.0, 0.5
+    lum = dataclasses.replace(rect_emitter((side / 2, side / 2, z), (panel, panel), flux_lm=flux), reflectance=rho_o)
+    grids, w_face, w_panel = _gauss_face_grids(side, 5, panel, z, 4)
+    e = export_radiance(scene(box_surfaces((side, side, side)), [lum], grids, rho=rho, closed=True), tmp_path / "rad")
+    direct = run_radiance(e, rtrace_options=DIRECT_ONLY, processes=2)
+    total = run_radiance(e, rtrace_options=f"-ab 20 -ad 256 -aa 0 -lw 1e-5 -lr 0 {DIRECT_OPTIONS}", processes=2)
+    ind = e.split(total - direct)
+    assert max(np.abs(d).max() for d in e.split(direct)[6:]) == 0.0  # the panel does not light its own opening
+    walls = sum(float((h * w_face).sum()) for h in ind[:6])
+    opening = float(((ind[6] + ind[7]) * w_panel).sum())
+    # absorbed = (1 - rho) (Phi + walls) + (1 - rho_o) opening = Phi (the direct light all lands on the walls)
+    assert ((1 - rho) * walls + (1 - rho_o) * opening) / (rho * flux) - 1 == pytest.approx(0.0, abs=TOL_OPENING)
+    if rho_o == rho:  # the opening is indistinguishable from wall: the uniform enclosure's mean
+        mean = (walls + opening) / (6 * side ** 2 + 2 * panel ** 2)
+        assert mean / (rho * flux / ((6 * side ** 2 + 2 * panel ** 2) * (1 - rho))) - 1 == pytest.approx(0.0, abs=TOL_OPENING)

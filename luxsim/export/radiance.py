@@ -30,13 +30,27 @@ in all three channels, and an ``rtrace -I`` irradiance ``(R, G, B)`` W/m^2 is
 
 Luminaires (classified as luxsim does, :func:`luxsim.luminaires.model_name`) are Radiance
 ``illum`` surfaces: light sources for the direct calculation; a ray reaching one from behind
-passes to its alternate material -- ``void`` (invisible) for UsdLux lights, which are not
-geometry in luxsim, the mesh's own plastic for a mesh light.  A ray reaching a Radiance source on
-its emitting side is stopped and gets nothing (Radiance counts sources in the direct part only),
-so Radiance's emitters are opaque and black to inter-reflected light arriving there, where
-luxsim's UsdLux lights are transparent: the export warns, and :func:`opaque_luminaires` gives the
-luxsim scene the same black housings for a like-for-like comparison (in the office example the
-five panels, 1.5 m^2 under the ceiling, take 1.3 % off the workplane illuminance that way).
+passes to its alternate material -- ``void`` (invisible) for UsdLux lights, the mesh's own
+plastic for a mesh light -- and an inter-reflected (ambient) ray reaching one on its emitting side
+gets nothing (Radiance counts sources in the direct part only): Radiance's emitters are black to
+light arriving at their front.
+
+Luminous openings are written as luxsim models them (docs/luminaire-openings.md): the scene is
+first passed through :func:`luxsim.luminaires.openings.with_openings`, so each opening is a
+two-sided surface of reflectance ``luxsim:reflectance`` (default 0, black) a gap g behind its
+emitter, and luminaires that luxsim moves off a coplanar surface are written where luxsim puts
+them.  Its back (the housing) is then that grey plastic, as in luxsim; its front is hidden by the
+``illum`` in front of it, black, which is luxsim's default.  An opening (or mesh light) whose
+reflectance ``rho`` is not 0 also gets a *cover*: a ``trans`` polygon :data:`COVER_OFFSET_M` in
+front of each emitting polygon that reflects ``rho`` diffusely and transmits ``tau`` straight
+through (colour ``c``, transmissivity ``t``, no specularity, all transmission specular:
+``c (1 - t) = rho``, ``tau = c t``; ``c = 1, t = 1 - rho`` for ``rho <= 1/2``, else ``t = 1/2, c =
+2 rho``), and the emitter's radiance is divided by ``tau``: the direct light through the cover is
+unchanged (exactly: the shadow ray passes the cover with coefficient ``tau``), the light the room
+sends onto the opening is reflected with ``rho`` and the rest goes into the black source, absorbed.
+Luminaires that luxsim does not make geometry (``reflectance=None``, two-sided area emitters,
+photometric webs lighting backwards) stay transparent in luxsim but are black-fronted sources in
+Radiance: the export warns.
 
 * **Lambertian area emitters** (rect, disk, cylinder and mesh lights): polygons of radiance
   ``L / 179`` with ``L = Phi / (pi A)``, ``A`` the emitting area (x 2 when two-sided).  A rect
@@ -78,6 +92,7 @@ import numpy as np
 from ..errors import InputError
 from ..grids import grids_to_solve
 from ..luminaires import model_name
+from ..luminaires.openings import with_openings
 from ..mesh import find_parallelograms
 from ..results import atomic_write_text
 from ..sampling import triangle_areas, triangle_normals
@@ -88,14 +103,14 @@ __all__ = [
     "RGB_LUMINANCE_WEIGHTS",
     "POINT_RADIUS_M",
     "TWIN_OFFSET_M",
-    "HOUSING_OFFSET_M",
+    "COVER_OFFSET_M",
     "DIRECT_OPTIONS",
     "DEFAULT_RTRACE_OPTIONS",
     "RadianceExport",
     "radiance_value",
     "illuminance_lux",
     "export_radiance",
-    "opaque_luminaires",
+    "cover_coefficients",
     "radiance_environment",
     "run_radiance",
 ]
@@ -108,8 +123,9 @@ RGB_LUMINANCE_WEIGHTS = (0.265, 0.670, 0.065)
 POINT_RADIUS_M = 0.005
 #: Distance behind a two-sided emitter's polygon of its reversed twin, metres.
 TWIN_OFFSET_M = 1e-4
-#: Distance behind an emitter of the black housing :func:`opaque_luminaires` adds, metres.
-HOUSING_OFFSET_M = 1e-3
+#: Distance in front of an emitting polygon of the ``trans`` cover that gives a reflecting
+#: opening its reflection (Radiance's source is black to light arriving at its front), metres.
+COVER_OFFSET_M = 1e-4
 #: rtrace direct-light options used by every export: no jitter, sources subdivided to 1/50 of
 #: their distance, every source tested (no threshold), no virtual sources.
 DIRECT_OPTIONS = "-dj 0 -ds 0.02 -dt 0 -dc 1 -dr 0"
@@ -193,6 +209,8 @@ class RadianceExport:
         ``flux_lm``, ``radiance_w_sr_m2`` (the light material's value, before any web).
     warnings : list of str
         What the export could not carry over exactly (plus the reader's warnings).
+    n_cover_polygons : int
+        ``trans`` covers in ``luminaires.rad`` (polygons and rings) in front of reflecting openings.
     """
 
     out_dir: Path
@@ -204,6 +222,7 @@ class RadianceExport:
     grids: list[tuple[str, int]]
     luminaires: list[dict] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    n_cover_polygons: int = 0
 
     @property
     def n_sensors(self) -> int:
@@ -382,6 +401,40 @@ def _sphere(modifier: str, name: str, centre: np.ndarray, radius: float) -> str:
     return f"{modifier} sphere {name}\n0\n0\n4 {_fmt(centre)} {radius:.12g}\n"
 
 
+def cover_coefficients(reflectance: float) -> tuple[float, float, float]:
+    """Colour, transmissivity and transmission of the ``trans`` cover of a reflecting opening.
+
+    Radiance's ``trans`` with colour ``c``, specularity 0, roughness 0, transmissivity ``t`` and
+    transmitted specular fraction 1 reflects ``c (1 - t)`` diffusely and transmits ``c t`` straight
+    through (Radiance's ``m_normal.c``).
+
+    Parameters
+    ----------
+    reflectance : float
+        The opening's grey reflectance ``rho``, in (0, 1].
+
+    Returns
+    -------
+    c, t, tau : float
+        ``c (1 - t) = rho`` and the transmission ``tau = c t``, by which the emitter's radiance is
+        divided: ``c = 1, t = 1 - rho`` for ``rho <= 1/2``, else ``t = 1/2, c = 2 rho`` (so ``tau >=
+        1/2``: the direct light needs no deep ray weights).
+    """
+    rho = float(reflectance)
+    if not (np.isfinite(rho) and 0.0 < rho <= 1.0):
+        raise ValueError(f"a cover needs a reflectance in (0, 1], got {rho}")
+    c, t = (1.0, 1.0 - rho) if rho <= 0.5 else (2.0 * rho, 0.5)
+    return c, t, c * t
+
+
+def _forward(corners: np.ndarray, distance_m: float) -> np.ndarray:
+    """Polygons (P, K, 3) moved ``distance_m`` along their own front normals."""
+    c = np.asarray(corners, dtype=np.float64)
+    if not len(c) or distance_m == 0.0:
+        return c
+    return c + distance_m * triangle_normals(c[:, :3])[:, None]
+
+
 class _Writer:
     """Accumulates luminaires.rad, the web data files and the per-luminaire records."""
 
@@ -391,45 +444,68 @@ class _Writer:
         self.records: list[dict] = []
         self.n_light_polygons = 0
         self.n_light_spheres = 0
+        self.n_cover_polygons = 0
         self.warnings: list[str] = []
 
-    def polygons(self, mod: str, name: str, corners: np.ndarray, two_sided: bool) -> None:
+    def polygons(self, mod: str, name: str, corners: np.ndarray, two_sided: bool, forward_m: float = 0.0) -> None:
+        """Emitting polygons (and their reversed twins), or with ``forward_m`` their covers."""
         c = np.concatenate([corners, _twins(corners)]) if two_sided else corners
-        self.text.append(_polygons(mod, name, c))
-        self.n_light_polygons += len(c)
+        self.text.append(_polygons(mod, name, _forward(c, forward_m)))
+        if forward_m:
+            self.n_cover_polygons += len(c)
+        else:
+            self.n_light_polygons += len(c)
 
-    def emitter(self, mod: str, lum: Luminaire, two_sided: bool) -> None:
-        """The emitting surface: a disk's ``ring``, else parallelograms and triangles."""
+    def emitter(self, mod: str, lum: Luminaire, two_sided: bool, forward_m: float = 0.0) -> None:
+        """The emitting surface: a disk's ``ring``, else parallelograms and triangles; with
+        ``forward_m``, the same shapes that far in front of each emitting face (a cover)."""
         disk = _disk(lum)
         if disk is not None:
             c, n, r = disk
-            self.text.append(_ring(mod, f"{mod}_disk", c, n, r))
+            self.text.append(_ring(mod, f"{mod}_disk", c + forward_m * n, n, r))
             if two_sided:
-                self.text.append(_ring(mod, f"{mod}_back", c - TWIN_OFFSET_M * n, -n, r))
-            self.n_light_polygons += 2 if two_sided else 1
+                self.text.append(_ring(mod, f"{mod}_back", c - (TWIN_OFFSET_M + forward_m) * n, -n, r))
+            if forward_m:
+                self.n_cover_polygons += 2 if two_sided else 1
+            else:
+                self.n_light_polygons += 2 if two_sided else 1
             return
-        quads, tris = self.parallelograms(lum)
-        self.polygons(mod, f"{mod}_q", quads, two_sided)
-        self.polygons(mod, f"{mod}_t", tris, two_sided)
+        quads, tris = self.parallelograms(lum, warn=not forward_m)
+        self.polygons(mod, f"{mod}_q", quads, two_sided, forward_m)
+        self.polygons(mod, f"{mod}_t", tris, two_sided, forward_m)
 
-    def parallelograms(self, lum: Luminaire) -> tuple[np.ndarray, np.ndarray]:
+    def cover(self, j: int, lum: Luminaire, reflectance: float, two_sided: bool) -> dict:
+        """The ``trans`` cover of a reflecting opening (see the module docstring); its record."""
+        c, t, tau = cover_coefficients(reflectance)
+        mod = f"lux_cover{j}"
+        self.text.append(f"# cover of {lum.path}'s opening: reflects {reflectance:.6g} (c (1 - t)), transmits "
+                         f"tau = c t = {tau:.6g} straight through to the source, whose radiance is / tau\n"
+                         f"void trans {mod}\n0\n0\n7 {c:.12g} {c:.12g} {c:.12g} 0 0 {t:.12g} 1\n")
+        self.emitter(mod, lum, two_sided, forward_m=COVER_OFFSET_M)
+        return {"reflectance": float(reflectance), "trans_colour": c, "trans_transmissivity": t,
+                "transmission": tau, "offset_m": COVER_OFFSET_M}
+
+    def parallelograms(self, lum: Luminaire, warn: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """:func:`_parallelograms` of an emitter, with a warning for the triangles left."""
         quads, tris = _parallelograms(lum.triangles_m)
-        if len(tris):
+        if len(tris) and warn:
             self.warnings.append(f"{lum.path}: {len(tris)} emitting triangle(s) are not parallelograms; Radiance "
                                  "samples them through squares of equal area (errors of a few %)")
         return quads, tris
 
-    def area(self, j: int, lum: Luminaire, alternate: str = "void") -> None:
-        """A Lambertian emitter; ``alternate`` is a mesh light's own reflecting material."""
+    def area(self, j: int, lum: Luminaire, alternate: str = "void", reflectance: float = 0.0) -> None:
+        """A Lambertian emitter; ``alternate`` is a mesh light's own reflecting material and
+        ``reflectance`` that of its opening (a cover when > 0)."""
         mod = f"lux_lum{j}"
         area = lum.emitting_area_m2
         if lum.flux_lm > 0 and area <= 0:
             raise InputError(lum.path, "the emitting triangles have zero area: no luminance to export")
         L = lum.flux_lm / (np.pi * area) if area > 0 else 0.0  # luxsim's AreaModel.luminance_cd_m2
-        v = radiance_value(L)
+        tau = cover_coefficients(reflectance)[2] if reflectance > 0 else 1.0
+        v = radiance_value(L) / tau
         self.text.append(f"\n# {lum.path}: Lambertian {lum.kind}, {lum.flux_lm:.6g} lm, A = "
-                         f"{lum.emitting_area_m2:.6g} m^2, L = Phi/(pi A) = {L:.6g} cd/m^2\n" + _light(mod, v, alternate=alternate))
+                         f"{lum.emitting_area_m2:.6g} m^2, L = Phi/(pi A) = {L:.6g} cd/m^2"
+                         f"{f' (/ {tau:.6g}: behind its cover)' if tau != 1.0 else ''}\n" + _light(mod, v, alternate=alternate))
         if lum.kind == "mesh":  # its front triangles are in geometry.rad with this modifier
             quads, tris = self.parallelograms(lum)
             if lum.two_sided:
@@ -439,8 +515,11 @@ class _Writer:
         else:
             self.emitter(mod, lum, lum.two_sided)
             rep = "illum polygons"
-        self.records.append({"path": lum.path, "model": "area", "radiance": rep, "flux_lm": lum.flux_lm,
-                             "luminance_cd_m2": L, "radiance_w_sr_m2": v})
+        rec = {"path": lum.path, "model": "area", "radiance": rep, "flux_lm": lum.flux_lm,
+               "luminance_cd_m2": L, "radiance_w_sr_m2": v}
+        if reflectance > 0:
+            rec["cover"] = self.cover(j, lum, reflectance, lum.two_sided)
+        self.records.append(rec)
 
     def point(self, j: int, lum: Luminaire) -> None:
         mod = f"lux_lum{j}"
@@ -454,7 +533,9 @@ class _Writer:
         self.records.append({"path": lum.path, "model": "point", "radiance": f"illum sphere r = {r:g} m",
                              "flux_lm": lum.flux_lm, "luminance_cd_m2": L, "radiance_w_sr_m2": v})
 
-    def photometric(self, j: int, lum: Luminaire) -> None:
+    def photometric(self, j: int, lum: Luminaire, opening: float | None = None) -> None:
+        """A photometric web; ``opening`` is the reflectance of the luminous opening luxsim made
+        geometry (None: none), a cover when > 0."""
         dist = lum.distribution
         gamma, c, cd = _web_table(dist, lum.path)
         digest = hashlib.sha1(gamma.tobytes() + (b"" if c is None else c.tobytes()) + cd.tobytes()).hexdigest()
@@ -464,12 +545,13 @@ class _Writer:
         dflux = float(dist.flux_lm)
         scale = lum.flux_lm / dflux if dflux > 0 else 0.0
         tris = lum.triangles_m
-        flat = _as_opening(lum, gamma, cd)
+        flat = opening is not None or _as_opening(lum, gamma, cd)
+        tau = cover_coefficients(opening)[2] if flat and opening else 1.0
         mod, dmod = f"lux_lum{j}", f"lux_web{j}"
         coords = "lux_gamma" if c is None else "lux_gamma lux_c"
         if flat:
             area = float(triangle_areas(tris).sum())
-            mult = scale / (RADIANCE_EFFICACY_LM_PER_W * area)
+            mult = scale / (RADIANCE_EFFICACY_LM_PER_W * area * tau)
             func, rep = "lux_flat", "illum polygons of the luminous opening with the web (brightdata)"
         else:
             r = lum.radius_m if lum.radius_m > 0 else POINT_RADIUS_M
@@ -483,13 +565,16 @@ class _Writer:
                          f"{data} ({dflux:.6g} lm, {getattr(dist, 'source', '') or type(dist).__name__})\n"
                          f"void brightdata {dmod}\n{n_str} {func} {data} luxsim.cal {coords}\n0\n"
                          f"10 {mult:.12g} {_frame_args(lum)}\n" + _light(mod, 1.0, dmod))
+        rec = {"path": lum.path, "model": "photometric", "radiance": rep, "flux_lm": lum.flux_lm,
+               "web": data, "web_flux_lm": dflux, "radiance_w_sr_m2": mult}
         if flat:
             self.emitter(mod, lum, False)
+            if tau != 1.0:
+                rec["cover"] = self.cover(j, lum, opening, False)
         else:
             self.text.append(_sphere(mod, f"{mod}_sphere", lum.position_m, r))
             self.n_light_spheres += 1
-        self.records.append({"path": lum.path, "model": "photometric", "radiance": rep, "flux_lm": lum.flux_lm,
-                             "web": data, "web_flux_lm": dflux, "radiance_w_sr_m2": mult})
+        self.records.append(rec)
 
 
 def _materials(scene: Scene, sides_used: set[tuple[int, bool]]) -> tuple[str, list[str]]:
@@ -553,8 +638,8 @@ def _as_opening(lum: Luminaire, gamma_deg: np.ndarray, cd: np.ndarray) -> bool:
             and bool(np.all(triangle_normals(tris) @ -lum.frame[:, 2] >= 1.0 - _FLAT_COS_TOL)))
 
 
-def _housed(lum: Luminaire) -> bool:
-    """Whether Radiance gets this luminaire as polygons (an opaque, black-fronted surface)."""
+def _polygon_source(lum: Luminaire) -> bool:
+    """Whether Radiance gets this luminaire as polygons (black to light arriving at their front)."""
     name = model_name(lum)
     if lum.kind == "mesh" or not len(lum.triangles_m) or name == "point":
         return False
@@ -562,49 +647,6 @@ def _housed(lum: Luminaire) -> bool:
         return True
     gamma, _, cd = _web_table(lum.distribution, lum.path)
     return _as_opening(lum, gamma, cd)
-
-
-def opaque_luminaires(scene: Scene, offset_m: float = HOUSING_OFFSET_M) -> Scene:
-    """The scene as Radiance sees its luminaires: each emitting polygon backed by a black housing.
-
-    Radiance's light sources are opaque and black to light arriving at their emitting side (an
-    ``illum`` hit there by an inter-reflected ray returns nothing), whereas luxsim's UsdLux lights
-    are not geometry.  For a like-for-like comparison this adds, ``offset_m`` behind every
-    emitter that :func:`export_radiance` writes as polygons (rect, disk and cylinder lights and
-    flat photometric openings), a one-sided black (reflectance 0) copy of its triangles facing
-    the same way: it absorbs what Radiance's source absorbs and does not shadow the emitter.
-    Light spheres (points: :data:`POINT_RADIUS_M`) and mesh lights are left as they are.
-
-    Parameters
-    ----------
-    scene : Scene
-        Not modified.
-    offset_m : float
-        Distance of each housing behind its emitter, metres.
-
-    Returns
-    -------
-    Scene
-        A copy with one extra prim ``<luminaire path>/housing`` per housed luminaire and one
-        extra material ``/luxsim/export/black``.
-    """
-    import dataclasses
-    housed = [lum for lum in scene.luminaires if _housed(lum)]
-    if not housed:
-        return scene
-    s = scene.surfaces
-    tris = np.concatenate([lum.triangles_m - offset_m * triangle_normals(lum.triangles_m)[:, None] for lum in housed])
-    counts = [len(lum.triangles_m) for lum in housed]
-    n0, p0 = len(s.vertices_m), len(s.prim_paths)
-    surfaces = type(s)(
-        np.concatenate([s.vertices_m, tris.reshape(-1, 3)]),
-        np.concatenate([s.triangles, n0 + np.arange(3 * len(tris)).reshape(-1, 3)]),
-        np.concatenate([s.material_index, np.full(len(tris), len(scene.materials))]),
-        np.concatenate([s.prim_index, p0 + np.repeat(np.arange(len(housed)), counts)]),
-        s.prim_paths + [f"{lum.path}/housing" for lum in housed],
-        np.concatenate([s.two_sided, np.zeros(len(tris), bool)]))
-    return dataclasses.replace(scene, surfaces=surfaces,
-                               materials=scene.materials + [Material("/luxsim/export/black", 0.0)])
 
 
 def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
@@ -639,7 +681,8 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
         raise InputError(scene.source, "no geometry to export")
     if not np.all(np.isfinite(scene.surfaces.vertices_m)):
         raise InputError(scene.source, "non-finite vertex coordinates")
-    grids, grid_warnings = grids_to_solve(scene)
+    grids, grid_warnings = grids_to_solve(scene)  # before the openings, as luxsim.pipeline does
+    scene = with_openings(scene)  # luxsim's luminous openings as surfaces; luminaires moved where luxsim moves them
     w = _Writer()
     prim_of = {p: i for i, p in enumerate(scene.surfaces.prim_paths)}
     light_of_prim: dict[int, str] = {}
@@ -655,20 +698,19 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
                 t = int(np.flatnonzero(scene.surfaces.prim_index == p)[0])
                 mat, two = int(scene.surfaces.material_index[t]), bool(scene.surfaces.two_sided[t])
                 mesh_materials.add((mat, two))
-                w.area(j, lum, alternate=f"mat{mat}_{'2s' if two else '1s'}")
+                w.area(j, lum, alternate=f"mat{mat}_{'2s' if two else '1s'}",
+                       reflectance=float(scene.materials[mat].reflectance))
             else:
-                w.area(j, lum)
+                w.area(j, lum, reflectance=float(lum.reflectance) if lum.path in prim_of else 0.0)
         elif name == "point":
             w.point(j, lum)
         else:
-            w.photometric(j, lum)
-    housed = [lum for lum in scene.luminaires if _housed(lum)]
-    prims = set(scene.surfaces.prim_paths)
-    bare = [lum for lum in housed if f"{lum.path}/housing" not in prims]
+            w.photometric(j, lum, opening=float(lum.reflectance) if lum.path in prim_of else None)
+    bare = [lum for lum in scene.luminaires if lum.path not in prim_of and _polygon_source(lum)]
     if bare:
-        w.warnings.append(f"{len(bare)} luminaire(s) ({sum(l.emitting_area_m2 for l in bare):.3g} m^2) are opaque in "
-                          "Radiance and black to inter-reflected light reaching their emitting side, transparent "
-                          "in luxsim; luxsim.export.radiance.opaque_luminaires(scene) gives luxsim the same black housings")
+        w.warnings.append(f"{len(bare)} luminaire(s) ({sum(l.emitting_area_m2 for l in bare):.3g} m^2: "
+                          f"{', '.join(l.path for l in bare)}) are not geometry in luxsim (transparent) but sources "
+                          "in Radiance, black to inter-reflected light reaching their emitting side")
     coloured = [lum.path for lum in scene.luminaires if lum.spectrum is not None]
     if coloured:
         w.warnings.append(f"luminaire spectra exported as white light: {', '.join(coloured)}")
@@ -693,13 +735,13 @@ def export_radiance(scene: Scene | str | os.PathLike[str], out_dir: str | os.Pat
     result = RadianceExport(out_dir=out, files=files, n_polygons=n_polygons,
                             n_light_polygons=w.n_light_polygons, n_light_spheres=w.n_light_spheres,
                             n_webs=len(w.webs), grids=[(g.path, g.n_points) for g in grids],
-                            luminaires=w.records, warnings=warnings)
+                            luminaires=w.records, warnings=warnings, n_cover_polygons=w.n_cover_polygons)
     texts["manifest"] = json.dumps({
         "source": scene.source, "units": {"length": "m", "radiance": "W/sr/m^2 (179 lm/W)", "illuminance": "lx"},
         "illuminance_lux": "179 * (0.265 R + 0.670 G + 0.065 B) of rtrace -I",
         "rtrace_options": rtrace_options, "grids": [{"path": p, "sensors": n} for p, n in result.grids],
         "counts": {"polygons": result.n_polygons, "light_polygons": result.n_light_polygons,
-                   "light_spheres": result.n_light_spheres, "webs": result.n_webs, "sensors": result.n_sensors},
+                   "light_spheres": result.n_light_spheres, "cover_polygons": result.n_cover_polygons, "webs": result.n_webs, "sensors": result.n_sensors},
         "luminaires": w.records, "warnings": warnings}, indent=2) + "\n"
     try:
         if out.exists() and not out.is_dir():
