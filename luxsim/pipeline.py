@@ -44,6 +44,7 @@ from .prepared import PreparedScene
 from .quality import Quality, get_quality
 from .requirements import apply_requirements
 from .raycast import RayCaster
+from .regather import only_gather_changed, with_gather_rays
 from .results import Results, grid_results, surface_photometry
 from .scene import Scene
 from .scene_checks import check_scene
@@ -248,16 +249,27 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     scene = load_scene(stage_or_path)
     if target_error is None:
         return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes)
+    reuse: dict = {}  # the last step's prepared scenes, kept for a step that changes the gather rays only
     return solve_to_target(lambda qq: _solve_once(scene, qq, seed, bands, lambda stage, frac: None,
-                                                   make_default_grid, mesh_error, max_memory_bytes),
+                                                   make_default_grid, mesh_error, max_memory_bytes, reuse),
                            q, target_error, max_time_s, report, target_on)
 
 
 def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: Progress,
-                make_default_grid: bool, mesh_error: bool, max_memory_bytes: int | None = None) -> Results:
-    """prepare + evaluate + (mesh-error companion) + results, at fixed settings."""
-    prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
-                   max_memory_bytes=max_memory_bytes)
+                make_default_grid: bool, mesh_error: bool, max_memory_bytes: int | None = None,
+                reuse: dict | None = None) -> Results:
+    """prepare + evaluate + (mesh-error companion) + results, at fixed settings; ``reuse`` (a
+    ``--target-error`` loop's dict) keeps the prepared scenes for a next step that changes only the
+    gather rays (:mod:`luxsim.regather`)."""
+    last = (reuse or {}).pop("prepared", None)
+    coarse = None
+    if last is not None and only_gather_changed(last[0].quality, q):
+        prep = with_gather_rays(last[0], q.gather_rays)
+        coarse = None if last[1] is None else with_gather_rays(last[1], q.gather_rays)
+    else:
+        del last  # free the last step's geometry before preparing anew
+        prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
+                       max_memory_bytes=max_memory_bytes)
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral
     clock = _Clock()
     report("solve", 0.7)
@@ -268,13 +280,16 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     coarse_pair = None
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
-        coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
-                         patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes)
+        if coarse is None:
+            coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
+                             patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes)
         ev_coarse = coarse.evaluate(form_factor_error=True)
         ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
                                              ev_coarse.gather.illuminance_lux.sum(axis=1))
         coarse_pair = (coarse, ev_coarse)
         clock.lap("mesh_error")
+    if reuse is not None:
+        reuse["prepared"] = (prep, coarse_pair[0] if coarse_pair else None)
 
     grids = grid_results(prep.grids, ev, setup, prep.near_field, [l.path for l in scene.luminaires],
                          prep.sensor_direct_exact)

@@ -222,6 +222,19 @@ def part_costs(timings_s: dict[str, float]) -> dict[str, float]:
             for p, stages in PART_COST_STAGES.items()}
 
 
+def _gather_only_factor(parts_rel: dict[str, float], budget_rel: float) -> int | None:
+    """The smallest gather-ray multiplier (4 or 16) that brings ci95 within ``budget_rel``, or None."""
+    g = float(parts_rel.get("gather", 0.0))
+    if g <= 0:
+        return None
+    other2 = sum(float(parts_rel.get(p, 0.0)) ** 2 for p in ("form_factor", "shadow"))
+    fixed = sum(float(parts_rel.get(p, 0.0)) for p in ("mesh", "band") + UNREFINED_BOUNDS)
+    for mult in (4, MAX_STEP):
+        if np.sqrt(g * g / mult + other2) + fixed <= budget_rel:
+            return mult
+    return None
+
+
 def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, patch_edge_used_m: float,
                    costs_s: dict[str, float] | None = None) -> tuple[Quality, dict[str, tuple[float, float]]]:
     """The next settings for ``--target-error``: shrink the parts of the widest interval at least cost.
@@ -236,6 +249,12 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     whole, and the unrefined bounds, keep their size.  Ray counts x (1 / k)^2 (a power of 4, at
     most ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance x k;
     a part with k > 0.9 is left alone.  Without ``costs_s`` every part costs the same.
+
+    First, though, a gather-only step is tried: when more final-gather rays alone (x4 or x16, the
+    fewer the better) bring the ci95 as it is computed -- the sampled parts in quadrature, the rest
+    added -- within 0.8 x the target, only ``gather_rays`` changes.  Such a step reuses the mesh,
+    the direct light and the form factors (:mod:`luxsim.regather`), so it costs a fraction of any
+    step that touches them.
 
     Parameters
     ----------
@@ -261,6 +280,10 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     total = sampled + sum(parts_rel.get(p, 0.0) for p in ("mesh", "band") + UNREFINED_BOUNDS)
     if total <= target_rel or total <= 0:
         return q, {}
+    gather_only = _gather_only_factor(parts_rel, 0.8 * target_rel)
+    if gather_only:
+        value = int(q.gather_rays) * gather_only
+        return replace(q, gather_rays=value), {"gather_rays": (float(q.gather_rays), float(value))}
     budget = 0.8 * target_rel - sum(parts_rel.get(p, 0.0) for p in UNREFINED_BOUNDS)
     active = {p: float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if parts_rel.get(p, 0.0) >= 0.05 * total}
     budget -= sum(float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if p not in active)

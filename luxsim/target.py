@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from .errors import InputError
 from .quality import Quality, part_costs, refine_quality
+from .regather import only_gather_changed
 from .results import worst_interval
 from .stat_intervals import worst_grid_stat_interval
 
@@ -69,6 +70,8 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
         raise InputError("--max-time", f"must be a time in seconds > 0, got {max_time_s}")
     t_start = time.perf_counter()
     steps: list[dict] = []
+    stage_cost: dict[str, float] = {}  # latest non-zero time of each stage (a reused stage's 0 is not its cost)
+    q_last: Quality | None = None
     while True:
         t0 = time.perf_counter()
         res = solve_once(q)
@@ -77,13 +80,15 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
         met = worst <= target_error
         steps.append({"quality": q.to_dict(), "patches": res.patches["count"], "time_s": round(took, 3),
                       "worst_ci95_rel": worst, "worst_sensor": where, "parts_rel": parts,
-                      "timings_s": res.timings_s})
+                      "timings_s": res.timings_s,
+                      "reused_geometry": q_last is not None and only_gather_changed(q_last, q)})
+        stage_cost |= {k: v for k, v in res.timings_s.items() if v > 0}
         report(f"target {target_error:.2%}: worst interval {worst:.3%} at {where}", min(0.95, target_error / max(worst, 1e-300)))
         if met:
             reason = "target met"
             break
         q_next, changes = refine_quality(q, parts, target_error, res.quality["patch_edge_used_m"],
-                                         part_costs(res.timings_s))
+                                         part_costs(stage_cost))
         if not changes:
             reason = "nothing left to refine"
             break
@@ -91,11 +96,13 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
         factor = 1.0
         for knob, (old, new) in changes.items():  # cost ~ rays, or ~ 1 / edge^2 for the mesh
             factor = max(factor, (old / new) ** 2 if knob == "patch_edge_m" else new / old)
+        if only_gather_changed(q, q_next):  # the next step re-casts the gather rays only
+            factor *= part_costs(stage_cost)["gather"] / max(took, 1e-9)
         if max_time_s is not None and elapsed + took * factor > max_time_s:
             reason = f"the next step (~{took * factor:.0f} s) would exceed --max-time {max_time_s:g} s"
             break
         steps[-1]["refined"] = {k: {"from": a, "to": b} for k, (a, b) in changes.items()}
-        q = q_next
+        q_last, q = q, q_next
     report("done", 1.0)
     res.target = {"target_error_rel": target_error, "target_on": target_on, "achieved_rel": worst, "met": met, "stopped_because": reason,
                   "max_time_s": max_time_s, "total_time_s": round(time.perf_counter() - t_start, 3),

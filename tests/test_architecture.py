@@ -27,7 +27,7 @@ LAYERS: list[tuple[str, int]] = [
     ("luxsim.luminaires", 3), ("luxsim.luminaires.shaping", 3), ("luxsim.luminaires.openings", 3), ("luxsim.transport", 3), ("luxsim.radiosity", 3),
     ("luxsim.observers", 2), ("luxsim.requirements", 2),
     ("luxsim.gather", 3), ("luxsim.scene_checks", 3),
-    ("luxsim.prepared", 4), ("luxsim.memory_guard", 4), ("luxsim.results", 4), ("luxsim.target", 4), ("luxsim.energy", 4), ("luxsim.report", 4),
+    ("luxsim.prepared", 4), ("luxsim.regather", 4), ("luxsim.memory_guard", 4), ("luxsim.results", 4), ("luxsim.target", 4), ("luxsim.energy", 4), ("luxsim.report", 4),
     ("luxsim.glare", 4), ("luxsim.cylindrical", 4), ("luxsim.maintenance", 4), ("luxsim.room_surfaces", 4),
     ("luxsim.metrics", 4), ("luxsim.view", 4),
     ("luxsim.pipeline", 5),

@@ -66,3 +66,30 @@ def test_refinement_is_cost_aware_and_meets_its_budget():
 def test_bad_target_is_an_input_error(bad):
     with pytest.raises(InputError):
         luxsim.solve(_room(), quality="draft", target_error=bad)
+
+
+def test_gather_only_step_is_planned_when_it_suffices():
+    """More gather rays alone meet 0.8 x the target by the ci95 formula (sampled parts in quadrature,
+    the rest added): sqrt(0.004^2 / 4 + 0.0005^2) + 0.0005 = 0.256 % <= 0.32 %, so x4, nothing else."""
+    q = PRESETS["draft"]
+    q2, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0005, "mesh": 0.0005}, 0.004, 0.5)
+    assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)} and q2.patch_edge_m == q.patch_edge_m
+    q3, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.001, "mesh": 0.001}, 0.004, 0.5)  # x16: 0.241 %
+    assert ch == {"gather_rays": (q.gather_rays, 16 * q.gather_rays)}
+
+
+def test_gather_only_step_reuses_the_geometry_and_equals_a_fresh_solve():
+    """A --target-error step that changes only the gather rays re-casts them alone (luxsim/regather.py)
+    and gives bit-for-bit the solve a fresh prepare at those settings gives."""
+    from luxsim.pipeline import _solve_once
+    from luxsim.quality import get_quality
+    q = get_quality("draft")
+    q4 = get_quality("draft", gather_rays=4 * q.gather_rays)
+    quiet = lambda stage, frac: None  # noqa: E731
+    reuse: dict = {}
+    _solve_once(_room(), q, 3, None, quiet, True, True, None, reuse)
+    again = _solve_once(_room(), q4, 3, None, quiet, True, True, None, reuse)
+    fresh = _solve_once(_room(), q4, 3, None, quiet, True, True, None)
+    assert again.timings_s["form_factors"] == 0.0 and again.timings_s["mesh"] == 0.0  # reused
+    for a, b in zip(again.grids, fresh.grids):
+        assert np.array_equal(a.illuminance_lux, b.illuminance_lux) and np.array_equal(a.ci95_lux, b.ci95_lux)
