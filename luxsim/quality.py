@@ -223,14 +223,25 @@ def part_costs(timings_s: dict[str, float]) -> dict[str, float]:
 
 
 def _gather_only_factor(parts_rel: dict[str, float], budget_rel: float) -> int | None:
-    """The smallest gather-ray multiplier (4 or 16) that brings ci95 within ``budget_rel``, or None."""
+    """The smallest gather-ray multiplier m (4 or 16) that is predicted to bring ci95 within
+    ``budget_rel``, or None.
+
+    The gather part shrinks as 1 / sqrt(m).  So does the noise inside the mesh part: the Richardson
+    estimate |E_h - E_2h| (:func:`luxsim.error_budget.mesh_error_bound`) keeps both solves' gather
+    noise, taken here as the gather part itself (the two gathers share their stream, so the noise
+    of the difference is below the sqrt(2) of independent ones); the rest of the mesh part is held
+    fixed: mesh_m = sqrt(max(mesh^2 - gather^2, 0) + gather^2 / m).  A prediction only: the step's
+    own ci95 decides whether the target is met.
+    """
     g = float(parts_rel.get("gather", 0.0))
     if g <= 0:
         return None
     other2 = sum(float(parts_rel.get(p, 0.0)) ** 2 for p in ("form_factor", "shadow"))
-    fixed = sum(float(parts_rel.get(p, 0.0)) for p in ("mesh", "band") + UNREFINED_BOUNDS)
+    mesh = float(parts_rel.get("mesh", 0.0))
+    fixed = sum(float(parts_rel.get(p, 0.0)) for p in ("band",) + UNREFINED_BOUNDS)
     for mult in (4, MAX_STEP):
-        if np.sqrt(g * g / mult + other2) + fixed <= budget_rel:
+        mesh_m = np.sqrt(max(mesh * mesh - g * g, 0.0) + min(mesh, g) ** 2 / mult)
+        if np.sqrt(g * g / mult + other2) + mesh_m + fixed <= budget_rel:
             return mult
     return None
 
@@ -251,8 +262,9 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     a part with k > 0.9 is left alone.  Without ``costs_s`` every part costs the same.
 
     First, though, a gather-only step is tried: when more final-gather rays alone (x4 or x16, the
-    fewer the better) bring the ci95 as it is computed -- the sampled parts in quadrature, the rest
-    added -- within 0.8 x the target, only ``gather_rays`` changes.  Such a step reuses the mesh,
+    fewer the better) are predicted to bring the ci95 as it is computed -- the sampled parts in
+    quadrature, the rest added, the gather noise inside the mesh part shrinking with the gather
+    (:func:`_gather_only_factor`) -- within 0.8 x the target, only ``gather_rays`` changes.  Such a step reuses the mesh,
     the direct light and the form factors (:mod:`luxsim.regather`), so it costs a fraction of any
     step that touches them.
 

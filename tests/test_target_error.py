@@ -48,10 +48,11 @@ def test_refinement_policy_spends_on_the_widest_part():
 
 def test_refinement_is_cost_aware_and_meets_its_budget():
     """The plan k_p = mu (c_p / v_p)^(1/3) minimises sum c_p / k_p^2 under sum k_p v_p = 0.8 target:
-    with the mesh 30x dearer than the gather, the patch edge shrinks less (0.125 -> 0.0875 m instead
-    of 0.0558 m with equal costs) and the ray counts more; the plan meets the budget exactly."""
+    with the mesh 30x dearer than the gather, the patch edge shrinks less (0.125 -> 0.0829 m instead
+    of 0.0519 m with equal costs) and the ray counts more; the plan meets the budget exactly.  (With
+    form factors at 0.05 % instead of 0.08 % a gather-only step would be predicted to suffice.)"""
     q = PRESETS["draft"]
-    parts = {"gather": 0.0013, "form_factor": 0.0005, "mesh": 0.0015}  # the cube's second step
+    parts = {"gather": 0.0013, "form_factor": 0.0008, "mesh": 0.0015}
     costs = {"gather": 0.3, "form_factor": 1.0, "mesh": 9.0}
     qa, ca = refine_quality(q, parts, 0.002, 0.125, costs)
     qe, ce = refine_quality(q, parts, 0.002, 0.125)
@@ -70,11 +71,13 @@ def test_bad_target_is_an_input_error(bad):
 
 def test_gather_only_step_is_planned_when_it_suffices():
     """More gather rays alone meet 0.8 x the target by the ci95 formula (sampled parts in quadrature,
-    the rest added): sqrt(0.004^2 / 4 + 0.0005^2) + 0.0005 = 0.256 % <= 0.32 %, so x4, nothing else."""
+    the rest added, the mesh part's gather noise shrinking too): sqrt(0.004^2 / 4 + 0.0005^2) +
+    0.0005 / 2 = 0.231 % <= 0.32 %, so x4, nothing else; with form factors at 0.25 %, x4 gives
+    0.345 %, x16 0.282 %."""
     q = PRESETS["draft"]
     q2, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0005, "mesh": 0.0005}, 0.004, 0.5)
     assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)} and q2.patch_edge_m == q.patch_edge_m
-    q3, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.001, "mesh": 0.001}, 0.004, 0.5)  # x16: 0.241 %
+    q3, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0025, "mesh": 0.0005}, 0.004, 0.5)
     assert ch == {"gather_rays": (q.gather_rays, 16 * q.gather_rays)}
 
 
@@ -93,3 +96,16 @@ def test_gather_only_step_reuses_the_geometry_and_equals_a_fresh_solve():
     assert again.timings_s["form_factors"] == 0.0 and again.timings_s["mesh"] == 0.0  # reused
     for a, b in zip(again.grids, fresh.grids):
         assert np.array_equal(a.illuminance_lux, b.illuminance_lux) and np.array_equal(a.ci95_lux, b.ci95_lux)
+
+
+def test_gather_only_step_counts_the_gather_noise_inside_the_mesh_part():
+    """The 5.8 cube at rho = 0.9, 100 sensors, standard: gather 0.158 %, form factors 0.020 %, mesh
+    (Richardson, noise kept) 0.126 %.  The mesh part is no larger than the gather noise it carries,
+    so x4 gather rays are predicted to give sqrt(0.079^2 + 0.020^2) + 0.126 / 2 = 0.145 % <= 0.16 %:
+    no re-mesh.  A mesh part above the gather noise keeps its excess: the full plan again."""
+    q = PRESETS["standard"]
+    parts = {"gather": 0.00158, "form_factor": 0.0002, "mesh": 0.00126}
+    q2, ch = refine_quality(q, parts, 0.002, 0.25)
+    assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)}
+    q3, ch = refine_quality(q, parts | {"mesh": 0.0025}, 0.002, 0.25)  # sqrt(2.5^2 - 1.58^2) = 1.94 > 1.6
+    assert "patch_edge_m" in ch
