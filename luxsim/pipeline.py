@@ -262,10 +262,9 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     ``--target-error`` loop's dict) keeps the prepared scenes for a next step that changes only the
     gather rays (:mod:`luxsim.regather`)."""
     last = (reuse or {}).pop("prepared", None)
-    coarse = None
+    last_coarse = None
     if last is not None and only_gather_changed(last[0].quality, q):
-        prep = with_gather_rays(last[0], q.gather_rays)
-        coarse = None if last[1] is None else with_gather_rays(last[1], q.gather_rays)
+        prep, last_coarse = with_gather_rays(last[0], q.gather_rays), last[1]
     else:
         del last  # free the last step's geometry before preparing anew
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
@@ -280,7 +279,9 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     coarse_pair = None
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
-        if coarse is None:
+        if last_coarse is not None:  # its geometry too is reused: only its gather rays are cast again
+            coarse = with_gather_rays(last_coarse, q.gather_rays)
+        else:
             coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
                              patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes)
         ev_coarse = coarse.evaluate(form_factor_error=True)
