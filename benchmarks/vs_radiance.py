@@ -154,7 +154,12 @@ def bench_scene(name: str, scene, out: Path, args, log) -> dict:
     lux_ref, lux_ref_s, lux_ref_raw = None, None, None
     if not (args.quick or args.no_luxsim_reference):
         t0 = time.perf_counter()
-        r = luxsim.solve(scene, quality="reference", seed=9999, mesh_error=False)
+        try:
+            r = luxsim.solve(scene, quality="reference", seed=9999, mesh_error=False)
+        except luxsim.InputError as err:  # the memory guard on a loaded machine: the best that fits
+            log(f"   luxsim reference refused ({err}); using high with 16384 gather rays instead")
+            t0 = time.perf_counter()
+            r = luxsim.solve(scene, quality="high", seed=9999, mesh_error=False, gather_rays=16384)
         lux_ref_s = time.perf_counter() - t0
         lux_ref_raw = np.concatenate([g.illuminance_lux for g in r.grids])
         lux_ref = sym(lux_ref_raw)
