@@ -40,8 +40,10 @@ against each reference.
 luxsim runs in this process after one warm-up solve, as ``luxsim solve`` does (``mesh_error=True``,
 the Richardson mesh-error estimate included; ``--no-mesh-error``: the solve only), seeds 1..runs;
 ``--target-error`` rows (:data:`LUXSIM_TARGETS`) run ``luxsim.solve(target_error=...)``.  Radiance
-runs the export's ``run.sh`` (oconv + rtrace with ``-n procs``); rtrace is deterministic, so only
-its time varies between runs.  Times are medians of ``--runs`` runs.
+runs the export's ``run.sh`` (oconv + rtrace with ``-n procs``); with ``-n 2`` its results are not
+repeatable either (the office at ``-ad 8192 -ab 300``: 0.24 % max, 0.08 % mean between two runs;
+``-ad 2048 -ab 100``: 0.45 % max), so a Radiance reference carries that noise.  Times are medians of
+``--runs`` runs (``--radiance-runs`` for Radiance).
 """
 
 from __future__ import annotations
@@ -297,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"rtrace options of the Radiance reference (default {RADIANCE_REFERENCE})")
     ap.add_argument("--no-luxsim-reference", action="store_true", help="skip luxsim's reference preset")
     ap.add_argument("--radiance-runs", type=int, default=None,
-                    help="runs per Radiance setting (rtrace is deterministic: only its time varies); default --runs")
+                    help="runs per Radiance setting (its median time; the values of the first); default --runs")
     ap.add_argument("--no-mesh-error", action="store_true",
                     help="preset rows without the Richardson mesh-error solve (the solve only)")
     args = ap.parse_args(argv)
