@@ -393,7 +393,8 @@ def _fmt(values: np.ndarray) -> str:
 
 def _light(mod: str, value: float, modifier: str = "void", alternate: str = "void") -> str:
     """An ``illum`` light material: a source for the direct calculation, ``alternate`` (``void``:
-    invisible) for every other ray, so the luminaire neither blocks nor absorbs light, as in luxsim."""
+    invisible) for every other ray reaching it from behind; inter-reflected rays reaching its front
+    get nothing (Radiance), which is luxsim's black opening (its back is the opening surface)."""
     return f"{modifier} illum {mod}\n1 {alternate}\n0\n3 {value:.12g} {value:.12g} {value:.12g}\n"
 
 
