@@ -34,6 +34,7 @@ from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
 from .error_budget import CI95_CONTENTS, CI95_WITHOUT_MESH, mesh_error_bound
 from .gather import gather_hits
+from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
 from .memory_guard import check_memory
 from .luminaires.openings import with_openings
@@ -164,10 +165,16 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     clock.lap("direct")
 
     report("form factors", 0.35)
-    ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
-                                    hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
-                                    rng_a=stage_rng(seed, "form_factors_a"),
-                                    rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
+    hierarchy = None
+    if q.solver == "hierarchical":  # links instead of the flat matrix (docs/hierarchical.md)
+        ff, hierarchy = hierarchy_for_scene(patches, caster, setup, patch_direct, scene.closed,
+                                            stage_rng(seed, "hierarchy"))
+        halves = ()
+    else:
+        ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
+                                        hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
+                                        rng_a=stage_rng(seed, "form_factors_a"),
+                                        rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
     if ff.correction is not None:
         warnings.extend(ff.correction.warnings())
     clock.lap("form_factors")
@@ -181,7 +188,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
         sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err,
-        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound)
+        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound,
+        hierarchy=hierarchy)
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
@@ -299,7 +307,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         grids=grids,
         solver={"method": sol.method, "iterations": sol.iterations, "matvecs": sol.matvecs,
                 "converged": sol.converged, "tolerance": sol.tolerance,
-                "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message},
+                "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message}
+        | ({"hierarchy": prep.hierarchy.to_dict()} if prep.hierarchy is not None else {}),
         timings_s=timings | {"total": round(sum(timings.values()), 4)},
         warnings=warnings,
         spectral={"bands": setup.K, "band_edges_nm": setup.bands.edges_nm.tolist(), "reason": setup.bands.reason,

@@ -18,7 +18,8 @@ from .error_budget import ci95_half_width, combined_sigma, pooled_half_sigma
 from .gather import GatherResult, gather_from_hits
 from .mesh import Patches
 from .quality import Quality
-from .radiosity import SolveResult, solve_radiosity
+from .hierarchy import sensor_bound as hierarchy_sensor_bound
+from .radiosity import SolveResult, is_operator, solve_radiosity
 from .raycast import RayCaster
 from .scene import Scene
 from .spectral import SpectralSetup
@@ -74,6 +75,8 @@ class PreparedScene:
     sensor_direct_bound_lux, patch_direct_bound_lux : ndarray (S or N, n_luminaires)
         Bound of the quadrature error of the direct light over a photometric opening (the
         far-field rule or its split), lx (0 for other luminaires).
+    hierarchy : luxsim.hierarchy.HierarchyInfo or None
+        Set when ``form_factors`` are hierarchical links (solver ``hierarchical``).
     """
 
     scene: Scene
@@ -101,6 +104,7 @@ class PreparedScene:
     sensor_direct_exact: np.ndarray | None = None
     sensor_direct_bound_lux: np.ndarray | None = None
     patch_direct_bound_lux: np.ndarray | None = None
+    hierarchy: object | None = None
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""
@@ -172,10 +176,15 @@ class PreparedScene:
             s_b = solve_radiosity(self.form_factors.matrix, rho, self.patch_direct_bound_lux @ frac,
                                   self.patches.areas_m2, method=solver or q.solver, tol=q.tolerance if tol is None else tol)
             r_bound = gather_from_hits(self.gather_hits, s_b.radiosity).illuminance_lux.sum(axis=1)
+        h_bound = None
+        if is_operator(self.form_factors.matrix):  # hierarchical links: their bound (docs/hierarchical.md)
+            h_bound = hierarchy_sensor_bound(self.form_factors.matrix, rho, sol.radiosity, self.patches.areas_m2,
+                                             self.gather_hits, q.tolerance if tol is None else tol)
         proxy = self.spectral.bands.proxy_error
         band_bound = (proxy * gat.illuminance_lux.sum(axis=1)) if np.isfinite(proxy) and proxy > 0 else None
         return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig, band_bound_lux=band_bound,
-                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound)
+                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound,
+                          hierarchy_bound_lux=h_bound)
 
 
 @dataclass
@@ -209,6 +218,9 @@ class Evaluation:
     reflected_direct_bound_lux : ndarray (S,) or None
         That bound for the patches' direct light, carried through the inter-reflection to the
         sensors, lx (``evaluate(direct_bound=True)``).
+    hierarchy_bound_lux : ndarray (S,) or None
+        Bound of the hierarchical links' error (solver ``hierarchical``), carried through the
+        inter-reflection to the sensors, lx (:func:`luxsim.hierarchy.sensor_bound`).
     """
 
     solution: SolveResult
@@ -223,6 +235,7 @@ class Evaluation:
     direct_exact: np.ndarray | None = None
     direct_bound_lux: np.ndarray | None = None
     reflected_direct_bound_lux: np.ndarray | None = None
+    hierarchy_bound_lux: np.ndarray | None = None
 
     @property
     def illuminance_lux(self) -> np.ndarray:
@@ -238,4 +251,4 @@ class Evaluation:
     def ci95_lux(self) -> np.ndarray:
         """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
         return ci95_half_width(self.sigma_lux, self.mesh_bound_lux, self.band_bound_lux, self.direct_bound_lux,
-                               self.reflected_direct_bound_lux)
+                               self.reflected_direct_bound_lux, self.hierarchy_bound_lux)

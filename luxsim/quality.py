@@ -104,7 +104,7 @@ PRESETS: dict[str, Quality] = {
 #: Solver and form-factor method names a Quality may name (kept equal to the registries
 #: luxsim.radiosity.METHODS + "auto" and luxsim.transport.formfactors.FORM_FACTOR_METHODS by a
 #: test; this module sits below both and cannot import them).
-SOLVER_NAMES = ("auto", "krylov", "gauss-seidel", "jacobi", "progressive")
+SOLVER_NAMES = ("auto", "krylov", "gauss-seidel", "jacobi", "progressive", "hierarchical")
 FORM_FACTOR_METHOD_NAMES = ("monte-carlo", "hemicube", "analytic")
 
 #: knob -> (kind, lower bound, lower bound inclusive?, upper bound or None)

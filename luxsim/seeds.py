@@ -32,6 +32,7 @@ STAGES: dict[str, str] = {
     "gather": "final-gather rays from the sensors",
     "escape": "emission rays counting the flux that leaves the scene (energy check)",
     "cylindrical": "sphere rays of the inter-reflected cylindrical illuminance (luxsim/cylindrical.py)",
+    "hierarchy": "link samples and shadow rays of hierarchical radiosity (luxsim/hierarchy/)",
     "view": "shadow rays of the direct light at the pixels of a rendered view (luxsim.view)",
 }
 

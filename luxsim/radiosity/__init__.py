@@ -51,6 +51,10 @@ Methods (:data:`METHODS`)
 ``"krylov"``
     Block Jacobi-preconditioned CG on the symmetrised system (GMRES if ``F`` is not
     reciprocal); see :mod:`luxsim.radiosity.krylov`.
+``"hierarchical"``
+    Jacobi gathering over the links of a matrix-free :class:`luxsim.hierarchy.HierarchicalOperator`
+    (pull, gather, push); see :mod:`luxsim.radiosity.hierarchical`.  ``F`` may then be that
+    operator (no other method takes one; ``auto`` picks this one for it).
 ``"auto"``
     ``"krylov"`` when ``max_{i,k} rho_ik * rowsum_i > 0.7`` (:data:`AUTO_KRYLOV_THRESHOLD`),
     else ``"gauss-seidel"``: stationary methods need about ``log(tol) / log(q)`` sweeps
@@ -72,7 +76,8 @@ from typing import Any, Callable
 import numpy as np
 
 
-from ._common import RadiosityProblem, SolveOutcome, prepare_problem
+from ._common import RadiosityProblem, SolveOutcome, is_operator, prepare_problem
+from .hierarchical import hierarchical
 from .iterative import gauss_seidel, jacobi
 from .krylov import krylov
 from .progressive import progressive
@@ -86,6 +91,7 @@ __all__ = [
     "relative_residual",
     "RadiosityProblem",
     "prepare_problem",
+    "is_operator",
 ]
 
 #: ``auto`` picks ``krylov`` above this ``max rho * rowsum``, ``gauss-seidel`` at or below it.
@@ -97,7 +103,11 @@ METHODS: dict[str, Callable[..., SolveOutcome]] = {
     "jacobi": jacobi,
     "gauss-seidel": gauss_seidel,
     "krylov": krylov,
+    "hierarchical": hierarchical,
 }
+
+#: Methods that accept a matrix-free (hierarchical) operator for ``F``.
+OPERATOR_METHODS = ("hierarchical", "jacobi")
 
 
 @dataclass
@@ -242,7 +252,10 @@ def solve_radiosity(F: Any, rho: Any, E0: Any, areas: Any, method: str = "auto",
         raise ValueError(f"tol must be finite and >= 0, got {tol}")
     problem = prepare_problem(F, rho, E0, areas)
     if name == "auto":
-        name = choose_method(problem)
+        name = "hierarchical" if is_operator(problem.F) else choose_method(problem)
+    if is_operator(problem.F) and name not in OPERATOR_METHODS:
+        raise ValueError(f"method {name!r} needs a form-factor matrix; a hierarchical operator is solved "
+                         f"by {' or '.join(OPERATOR_METHODS)}")
     common = {"contraction": problem.contraction, "contraction_rows": problem.contraction_rows}
     if problem.denominator <= 0.0:
         B = np.zeros_like(problem.rho_E0)

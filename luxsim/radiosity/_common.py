@@ -240,7 +240,15 @@ class Monitor:
 
 
 def _as_csr(F: Any, n: int | None) -> Any:
-    """``F`` as canonical float64 CSR without copying when it already is one."""
+    """``F`` as canonical float64 CSR without copying when it already is one.
+
+    A hierarchical operator (a :class:`scipy.sparse.linalg.LinearOperator` with
+    ``hierarchical = True``, :mod:`luxsim.hierarchy`) is passed through as it is.
+    """
+    if is_operator(F):
+        if F.shape != (n, n) and n is not None:
+            raise ValueError(f"F is {F.shape} but there are {n} patches")
+        return F
     if sp.issparse(F):
         if F.format == "csr" and F.dtype == np.float64 and F.has_canonical_format:
             out = F
@@ -258,6 +266,11 @@ def _as_csr(F: Any, n: int | None) -> Any:
     if n is not None and out.shape[0] != n:
         raise ValueError(f"F is {out.shape} but there are {n} patches")
     return out
+
+
+def is_operator(F: Any) -> bool:
+    """Whether ``F`` is a matrix-free (hierarchical) form-factor operator rather than a matrix."""
+    return bool(getattr(F, "hierarchical", False))
 
 
 def _band_array(x: Any, name: str, n: int) -> np.ndarray:
@@ -302,7 +315,8 @@ def prepare_problem(F: Any, rho: Any, E0: Any, areas: Any) -> RadiosityProblem:
     if not np.all(np.isfinite(A)) or np.any(A <= 0.0):
         raise ValueError("areas must be finite and > 0 (m²)")
     Fc = _as_csr(F, n)
-    if Fc.nnz and (not np.all(np.isfinite(Fc.data)) or Fc.data.min() < 0.0):
+    op = is_operator(Fc)
+    if not op and Fc.nnz and (not np.all(np.isfinite(Fc.data)) or Fc.data.min() < 0.0):
         raise ValueError("F must be finite and >= 0")
     R = _band_array(rho, "rho", n)
     E = _band_array(E0, "E0", n)
@@ -316,8 +330,9 @@ def prepare_problem(F: Any, rho: Any, E0: Any, areas: Any) -> RadiosityProblem:
         raise ValueError("rho must lie in [0, 1]")
     if np.any(E < 0.0):
         raise ValueError("E0 must be >= 0 (lux)")
-    row_sums = np.asarray(Fc.sum(axis=1)).ravel()
-    if n and row_sums.max() > 1.0 + ROW_SUM_SLACK:
+    row_sums = (Fc @ np.ones(n)) if op else np.asarray(Fc.sum(axis=1)).ravel()
+    # a hierarchical operator's rows are estimates whose error its bound covers: not checked
+    if n and not op and row_sums.max() > 1.0 + ROW_SUM_SLACK:
         i = int(row_sums.argmax())
         raise ValueError(f"row sums of F must be <= 1; patch {i} has {row_sums[i]:.9g}")
     diag = Fc.diagonal()
@@ -328,9 +343,9 @@ def prepare_problem(F: Any, rho: Any, E0: Any, areas: Any) -> RadiosityProblem:
     band_den = A @ rho_E0 if n else np.zeros(R.shape[1])
     den = float(band_den.sum())
     matvecs = 0
-    if n and Fc.nnz:
+    if n and (op or Fc.nnz):
         # q = max_j sum_i A_i rho_i F_ij / A_j: the induced area-weighted L1 norm of diag(rho) F.
-        col = np.asarray(Fc.T @ (A[:, None] * R)) / A[:, None]
+        col = np.asarray(Fc.rmatmat(A[:, None] * R) if op else Fc.T @ (A[:, None] * R)) / A[:, None]
         q = float(col.max())
         matvecs += R.shape[1]
         q_rows = float((R * row_sums[:, None]).max())
