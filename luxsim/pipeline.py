@@ -329,7 +329,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         patches={"count": patches.n, "front": patches.n_front, "edge_m": prep.patch_edge_m,
                  "uniform_count": prep.n_uniform_patches, "adaptive_levels": q.adaptive_levels,
                  "form_factor_nnz": ff.nnz, "rays_per_patch": q.rays_per_patch,
-                 "form_factor_method": q.form_factor_method,
+                 "form_factor_method": "hierarchical" if prep.hierarchy is not None else q.form_factor_method,
                  "degenerate_skipped": patches.n_degenerate_skipped},
         internals={"patches": patches, "radiosity_lm_m2": sol.radiosity, "direct_lux": ev.E0,
                    "irradiance_lux": incident, "rho": ev.rho, "form_factors": ff, "scene": scene,

@@ -9,9 +9,10 @@ with each solution (``rounds``) so that links whose source turned out bright are
 :func:`hierarchical_form_factors` is the pipeline's entry point: it returns a
 :class:`luxsim.transport.formfactors.FormFactors` whose ``matrix`` is a
 :class:`HierarchicalOperator`; the radiosity method ``"hierarchical"``
-(:mod:`luxsim.radiosity`) solves with it.  :func:`irradiance_bound` gives the per-patch bound on
-the irradiance error of a solution, and :func:`reflected_bound` carries it through the
-inter-reflection (docs/hierarchical.md).
+(:mod:`luxsim.radiosity`) solves with it.  :meth:`HierarchicalOperator.estimate` (the sum of the
+oracle's link errors) and :meth:`HierarchicalOperator.bound` (a rigorous range bound) give each
+patch's irradiance error, :func:`reflected_bound` carries either through the inter-reflection
+and :func:`sensor_bound` to the sensors (ci95; docs/hierarchical.md).
 """
 
 from __future__ import annotations
@@ -24,17 +25,17 @@ from ..mesh import Patches
 from ..raycast import RayCaster
 from ..transport.ff_analytic import _scene_eps
 from ..transport.formfactors import FormFactors
-from .links import DEFAULT_LEAF_POINTS, DEFAULT_SAMPLES, Links, form_factor_upper_bound, refine_links
+from .links import DEFAULT_LEAF_POINTS, DEFAULT_SAMPLES, Links, form_factor_bounds, link_estimate, refine_links
 from .operator import HierarchicalOperator
 from .tree import ClusterTree, build_tree
 
 __all__ = ["hierarchical_form_factors", "HierarchicalOperator", "ClusterTree", "build_tree", "Links",
-           "form_factor_upper_bound", "refine_links", "HierarchyInfo", "DEFAULT_EPSILON", "DEFAULT_ROUNDS",
+           "form_factor_bounds", "refine_links", "HierarchyInfo", "DEFAULT_EPSILON", "DEFAULT_ROUNDS",
            "ambient_estimate"]
 
-#: Oracle tolerance: a cluster link is accepted when its irradiance bound is below this share of
-#: the scene's mean irradiance.
-DEFAULT_EPSILON = 2e-3
+#: Oracle tolerance: a cluster link is accepted when its estimated irradiance error is at most
+#: this share of the scene's mean irradiance.
+DEFAULT_EPSILON = 5e-3
 #: Solve / re-check rounds of the oracle after the first refinement.
 DEFAULT_ROUNDS = 3
 #: Residual tolerance of the intermediate solves that feed the oracle (the final solve uses the
@@ -117,7 +118,7 @@ def hierarchical_form_factors(patches: Patches, caster: RayCaster, rho: np.ndarr
         Built from ``patches.corners_m[:patches.n_front]``.
     rho : ndarray (N, K)
         Reflectance per patch and band (the scene's; other reflectances may be solved with the
-        same links -- the bound is recomputed from each solution).
+        same links -- the error is recomputed from each solution).
     E0 : ndarray (N, K)
         Direct irradiance per patch and band, lx.
     rng : numpy.random.Generator
@@ -129,7 +130,8 @@ def hierarchical_form_factors(patches: Patches, caster: RayCaster, rho: np.ndarr
     samples, leaf_points : int
         Shadow rays per cluster link; quadrature points per non-touching patch-patch link.
     closed : bool
-        Recorded on the result (the hierarchical rows are not rescaled: their error is bounded).
+        The scene is closed: the operator is balanced to unit row sums, reciprocity kept
+        (:class:`HierarchicalOperator`).
     progress : callable(fraction), optional
 
     Returns
@@ -151,10 +153,12 @@ def hierarchical_form_factors(patches: Patches, caster: RayCaster, rho: np.ndarr
     if E_ref <= 0:
         E_ref = 1.0
     thr = epsilon * E_ref
-    links, steps0 = refine_links(tree, patches, caster, np.array([0]), np.array([0]),
-                                 tree.node_max(B).sum(axis=1), thr, rng, samples, leaf_points, eps_m)
+    links, steps0 = refine_links(tree, patches, caster, np.array([0]), np.array([0]), tree.node_max(B).sum(axis=1),
+                                 tree.node_min(B).sum(axis=1), tree.node_mean(B).sum(axis=1),
+                                 np.full(tree.n_nodes, float((A @ B).sum() / A.sum()) if closed else 0.0), thr, rng,
+                                 samples, leaf_points, eps_m)
     steps, per_round, n_refined = [steps0], [links.n], 0
-    op = HierarchicalOperator(tree, links)
+    op = HierarchicalOperator(tree, links, closed)
     for rnd in range(int(rounds)):  # a few oracle rounds
         if progress is not None:
             progress((rnd + 1) / (rounds + 1))
@@ -163,18 +167,29 @@ def hierarchical_form_factors(patches: Patches, caster: RayCaster, rho: np.ndarr
         E_ref = max(float((A @ E).sum() / A.sum()), 1e-300)
         thr = epsilon * E_ref
         bmax = tree.node_max(B).sum(axis=1)
-        fail = (links.upper > 0) & (links.upper * bmax[links.source] > thr)
+        bmin = tree.node_min(B).sum(axis=1)
+        bmean = tree.node_mean(B).sum(axis=1)
+        src = links.source
+        level = op.level(B).sum(axis=1)
+        est = link_estimate(links.form_factor, links.variation, links.partial, links.upper, bmean[src], bmax[src],
+                            bmin[src], level[links.receiver])
+        fail = links.is_cluster & (est > thr)
         if not fail.any():
             break
+        M = tree.n_nodes  # a failing link re-refines its pair: both directions go
+        key = links.receiver * M + links.source
+        fail |= np.isin(key, (links.source * M + links.receiver)[fail])
+        pair = fail & (links.receiver < links.source)
         n_refined += 1
-        new, st = refine_links(tree, patches, caster, links.receiver[fail], links.source[fail], bmax, thr, rng,
-                               samples, leaf_points, eps_m)
+        new, st = refine_links(tree, patches, caster, links.receiver[pair], links.source[pair], bmax, bmin, bmean, level,
+                               thr,
+                               rng, samples, leaf_points, eps_m)
         kept = links.select(~fail)
         kept.n_rays = links.n_rays
         links = kept.concat(new)
         steps.append(st)
         per_round.append(links.n)
-        op = HierarchicalOperator(tree, links)
+        op = HierarchicalOperator(tree, links, closed)
     row = op @ np.ones(patches.n)
     escape = float(np.clip(A @ (1.0 - row), 0.0, None) / A.sum()) if patches.n else 0.0
     ff = FormFactors(matrix=op, raw_row_sums=row, rays_per_patch=int(samples), n_rays=int(links.n_rays),
@@ -186,14 +201,16 @@ def hierarchical_form_factors(patches: Patches, caster: RayCaster, rho: np.ndarr
 
 
 def reflected_bound(op: HierarchicalOperator, rho: np.ndarray, radiosity: np.ndarray, areas_m2: np.ndarray,
-                    tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+                    tol: float = 1e-6, kind: str = "oracle") -> tuple[np.ndarray, np.ndarray]:
     """The links' error bound at every patch, carried through the inter-reflection.
 
     With ``B_h`` the hierarchical solution and ``B*`` the leaf-level (flat, exact-form-factor)
     one, ``B_h - B* = (I - rho F*)^-1 rho (F_h - F*) B_h`` exactly, and
-    ``|(F_h - F*) B_h| <= beta`` patch by patch (:meth:`HierarchicalOperator.bound`).  The
-    positive operator ``(I - rho F*)^-1`` is applied as ``(I - rho F_h)^-1`` (one more solve
-    over the links with ``beta`` as the source): exact to first order in the bound.
+    ``|(F_h - F*) B_h| <= beta`` patch by patch: ``beta`` the sum of the oracle's link errors
+    (``kind="oracle"``, :meth:`HierarchicalOperator.estimate`, first order) or the rigorous
+    range bound (``kind="range"``, :meth:`HierarchicalOperator.bound`).  The positive operator
+    ``(I - rho F*)^-1`` is applied as ``(I - rho F_h)^-1`` (one more solve over the links with
+    ``beta`` as the source): exact to first order in the bound.
 
     Parameters
     ----------
@@ -214,7 +231,9 @@ def reflected_bound(op: HierarchicalOperator, rho: np.ndarray, radiosity: np.nda
     """
     from ..radiosity import solve_radiosity
 
-    beta = op.bound(radiosity)
+    if kind not in ("oracle", "range"):
+        raise ValueError(f"kind must be 'oracle' or 'range', got {kind!r}")
+    beta = op.estimate(radiosity) if kind == "oracle" else op.bound(radiosity)
     if not beta.any():
         z = np.zeros_like(beta)
         return z, z
@@ -224,7 +243,8 @@ def reflected_bound(op: HierarchicalOperator, rho: np.ndarray, radiosity: np.nda
 
 def sensor_bound(op: HierarchicalOperator, rho: np.ndarray, radiosity: np.ndarray, areas_m2: np.ndarray,
                  gather_hits: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """The links' error bound at the sensors (their final gather of :func:`reflected_bound`), lx (S,)."""
+    """The links' error bound at the sensors (their final gather of :func:`reflected_bound` with the
+    oracle's link errors), lx (S,)."""
     from ..gather import gather_from_hits
 
     dB, _ = reflected_bound(op, rho, radiosity, areas_m2, tol)

@@ -1,7 +1,8 @@
 """A cluster hierarchy over the existing patches: a binary tree on Morton-ordered centroids.
 
-The leaves are the patches themselves (nothing is re-meshed).  Patches are sorted along a
-Morton (Z-order) curve of their centroids; every node covers a contiguous range
+The leaves are the patches themselves (nothing is re-meshed).  Patches are grouped by the
+signed axis nearest their normal and, within a group, sorted along a Morton (Z-order) curve of
+their centroids (:func:`patch_order`); every node covers a contiguous range
 ``[lo, hi)`` of that order, and an internal node's children split its range in halves.
 Ranges make the two tree traversals of the solver prefix sums (pull: area-weighted mean
 radiosity of every node; push: irradiance inherited by every leaf from its ancestors), so
@@ -21,7 +22,7 @@ import numpy as np
 
 from ..mesh import Patches
 
-__all__ = ["ClusterTree", "build_tree", "morton_order"]
+__all__ = ["ClusterTree", "build_tree", "morton_order", "patch_order"]
 
 
 def morton_order(points_m: np.ndarray, bits: int = 21) -> np.ndarray:
@@ -48,6 +49,22 @@ def morton_order(points_m: np.ndarray, bits: int = 21) -> np.ndarray:
         for a in range(3):
             code |= ((q[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(3 * b + a)
     return np.argsort(code, kind="stable").astype(np.int64)
+
+
+def patch_order(patches: Patches) -> np.ndarray:
+    """Leaf order: patches grouped by the signed axis their normal is closest to (6 groups), each
+    group along the Morton curve of its centroids.
+
+    Parallel patches (walls, floors, desk tops) then form whole subtrees of one normal
+    (*flat* nodes), whose cosine bounds are tight (:mod:`luxsim.hierarchy.links`).
+    """
+    n = patches.normals
+    axis = np.abs(n).argmax(axis=1)
+    group = 2 * axis + (n[np.arange(len(n)), axis] < 0)
+    m = morton_order(patches.centroids_m)
+    rank = np.empty(len(m), dtype=np.int64)
+    rank[m] = np.arange(len(m))
+    return np.lexsort((rank, group)).astype(np.int64)
 
 
 @dataclass
@@ -155,16 +172,20 @@ class ClusterTree:
         out[self.order] = np.cumsum(diff, axis=0)[:N]
         return out
 
-    def node_max(self, values: np.ndarray) -> np.ndarray:
-        """Maximum of per-patch values over every node (M, K), reduced level by level."""
+    def node_max(self, values: np.ndarray, reduce=np.maximum) -> np.ndarray:
+        """Maximum (or ``reduce``) of per-patch values over every node (M, K), level by level."""
         out = np.zeros((self.n_nodes, values.shape[1]))
         leaves = self.leaf_patch >= 0
         out[leaves] = values[self.leaf_patch[leaves]]
         for ids in reversed(self.levels):  # depth levels, bottom up
             inner = ids[self.left[ids] >= 0]
             if len(inner):
-                out[inner] = np.maximum(out[self.left[inner]], out[self.right[inner]])
+                out[inner] = reduce(out[self.left[inner]], out[self.right[inner]])
         return out
+
+    def node_min(self, values: np.ndarray) -> np.ndarray:
+        """Minimum of per-patch values over every node (M, K)."""
+        return self.node_max(values, np.minimum)
 
     @property
     def area_m2_sorted(self) -> np.ndarray:
@@ -185,7 +206,7 @@ def build_tree(patches: Patches) -> ClusterTree:
     ClusterTree
     """
     N = patches.n
-    order = morton_order(patches.centroids_m)
+    order = patch_order(patches)
     lo_l, hi_l, left_l, right_l, levels = [np.array([0])], [np.array([N])], [], [], []
     lo, hi = np.array([0]), np.array([N])
     next_id, ids = 1, np.array([0])
