@@ -81,7 +81,7 @@ DEFAULT_LEAF_POINTS = 4
 #: direction: 4 is twice the distance term alone).
 VARIATION = 4.0
 _PLANE_EPS = 1e-9  # relative tolerance of "behind the plane"
-_CHUNK = 1 << 18  # candidate links per vectorised step (bounds memory)
+_CHUNK = 1 << 16  # candidate links per vectorised step (bounds memory)
 
 
 @dataclass
@@ -128,6 +128,13 @@ class Links:
         return Links(*(np.concatenate([getattr(self, f), getattr(other, f)])
                        for f in ("receiver", "source", "form_factor", "lower", "upper", "variation", "partial")),
                      self.n_rays + other.n_rays)
+
+    @staticmethod
+    def join(parts: list) -> "Links":
+        """One Links from many (one copy)."""
+        return Links(*(np.concatenate([getattr(p, f) for p in parts])
+                       for f in ("receiver", "source", "form_factor", "lower", "upper", "variation", "partial")),
+                     sum(p.n_rays for p in parts))
 
     def select(self, keep: np.ndarray) -> "Links":
         return Links(self.receiver[keep], self.source[keep], self.form_factor[keep], self.lower[keep],
@@ -283,8 +290,9 @@ def link_estimate(F: np.ndarray, variation: np.ndarray, partial, upper: np.ndarr
 
 
 def _centre_factor(tree: ClusterTree, r: np.ndarray, s: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Unoccluded centre-to-centre form factor ``A_s cos_r cos_s / (pi D^2)`` of flat nodes, <= ``upper``."""
-    d = tree.centre_m[s] - tree.centre_m[r]
+    """Unoccluded centroid-to-centroid form factor ``A_s cos_r cos_s / (pi D^2)`` of flat nodes, <= ``upper``
+    (the one-point (midpoint) rule of the pair: its error is of second order in size / distance)."""
+    d = tree.centroid_m[s] - tree.centroid_m[r]
     D2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
     cr = np.clip(np.einsum("ij,ij->i", tree.normal[r], d), 0.0, None)
     cs = np.clip(-np.einsum("ij,ij->i", tree.normal[s], d), 0.0, None)
@@ -331,7 +339,7 @@ def refine_links(tree: ClusterTree, patches: Patches, caster: RayCaster, r: np.n
     int
         Refinement steps taken.
     """
-    out = Links.empty()
+    parts = [Links.empty()]
     r = np.asarray(r, dtype=np.int64)
     s = np.asarray(s, dtype=np.int64)
     leaf, flat, A = tree.is_leaf, tree.flat, tree.area_m2
@@ -375,7 +383,7 @@ def refine_links(tree: ClusterTree, patches: Patches, caster: RayCaster, r: np.n
                 f1 = f[keep]
                 f2 = f1 * A[a_] / A[b_]
                 n2 = 2 * len(a_)
-                out = out.concat(Links(np.concatenate([a_, b_]), np.concatenate([b_, a_]), np.concatenate([f1, f2]),
+                parts.append(Links(np.concatenate([a_, b_]), np.concatenate([b_, a_]), np.concatenate([f1, f2]),
                                        np.concatenate([f1, f2]), np.concatenate([f1, f2]), np.zeros(n2),
                                        np.zeros(n2, bool), int(len(bi)) * leaf_points))
             ci = np.flatnonzero(cand)
@@ -399,7 +407,7 @@ def refine_links(tree: ClusterTree, patches: Patches, caster: RayCaster, r: np.n
                 a_, b_, T = cr[ai][keep], cs[ai][keep], T[keep]
                 vv = var[ai][keep]
                 pp = part[ok][keep]
-                out = out.concat(Links(np.concatenate([a_, b_]), np.concatenate([b_, a_]),
+                parts.append(Links(np.concatenate([a_, b_]), np.concatenate([b_, a_]),
                                        np.concatenate([T / A[a_], T / A[b_]]),
                                        np.concatenate([l1[ok][keep], l2[ok][keep]]),
                                        np.concatenate([h1[ok][keep], h2[ok][keep]]), np.concatenate([vv, vv]),
@@ -423,4 +431,4 @@ def refine_links(tree: ClusterTree, patches: Patches, caster: RayCaster, r: np.n
                 nxt_s += [oss[sr], oss[sr], tree.left[oss[ss_]], tree.right[oss[ss_]]]
         r = np.concatenate(nxt_r) if nxt_r else np.zeros(0, np.int64)
         s = np.concatenate(nxt_s) if nxt_s else np.zeros(0, np.int64)
-    return out, steps
+    return Links.join(parts), steps

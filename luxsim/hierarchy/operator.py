@@ -190,7 +190,7 @@ class HierarchicalOperator(LinearOperator):
                               t.node_max(B)[src], t.node_min(B)[src], level[rec])
             for k in range(B.shape[1]):  # bands
                 out[:, k] = np.bincount(rec, e[:, k], minlength=t.n_nodes)
-        return t.push(out) * self.scale[:, None]
+        return np.maximum(t.push(out), 0.0) * self.scale[:, None]  # >= 0 (prefix-sum rounding)
 
     @property
     def memory_bytes(self) -> int:

@@ -93,6 +93,8 @@ class ClusterTree:
         Node ids per depth (``levels[0] = [0]``).
     cum_area_m2 : ndarray (N + 1,)
         Prefix sums of the patch areas in Morton order, m².
+    centroid_m : ndarray (M, 3)
+        Area-weighted centroid of the node's patches, m.
     normal : ndarray (M, 3)
         The common unit normal of the node's patches where ``flat`` (else a child's).
     flat : ndarray (M,), bool
@@ -114,6 +116,7 @@ class ClusterTree:
     cum_area_m2: np.ndarray
     normal: np.ndarray
     flat: np.ndarray
+    centroid_m: np.ndarray
 
     @property
     def n_nodes(self) -> int:
@@ -260,6 +263,8 @@ def build_tree(patches: Patches) -> ClusterTree:
             flat[inner] = flat[a] & flat[b] & (np.abs(normal[a] - normal[b]).max(axis=1) < 1e-9)
     centre = 0.5 * (bmin + bmax)
     radius = 0.5 * np.linalg.norm(bmax - bmin, axis=1)
-    return ClusterTree(order=order, lo=lo, hi=hi, left=left, right=right, leaf_patch=leaf_patch, area_m2=area,
+    cum_c = np.vstack([np.zeros((1, 3)), np.cumsum(patches.areas_m2[order, None] * patches.centroids_m[order], axis=0)])
+    centroid = (cum_c[hi] - cum_c[lo]) / area[:, None]
+    return ClusterTree(centroid_m=centroid, order=order, lo=lo, hi=hi, left=left, right=right, leaf_patch=leaf_patch, area_m2=area,
                        box_min_m=bmin, box_max_m=bmax, centre_m=centre, radius_m=radius, levels=levels,
                        cum_area_m2=cum, normal=normal, flat=flat)
