@@ -34,7 +34,8 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quality", default="standard", help="draft | standard | high | reference")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, an integer >= 0 (default 0)")
     p.add_argument("--bands", type=int, default=None, help="force the number of spectral bands")
-    p.add_argument("--solver", default=None, help="auto | krylov | gauss-seidel | jacobi | progressive")
+    p.add_argument("--solver", default=None, help="auto | krylov | gauss-seidel | jacobi | progressive | hierarchical "
+                   "(cluster links instead of the flat matrix: docs/hierarchical.md)")
     p.add_argument("--patch-edge", type=float, default=None, dest="patch_edge_m", help="largest patch edge, m")
     p.add_argument("--rays-per-patch", type=int, default=None, help="form-factor rays per patch")
     p.add_argument("--gather-rays", type=int, default=None, help="final-gather rays per sensor")

@@ -32,6 +32,14 @@ Every sensor's ``ci95_lux`` is
   inter-reflection by one more solve with the patches' bounds (tolerance 1e-2) as its source,
   in the reflected light (``ci95_reflected_bound_lux``).
 
+* **hierarchical solver** (``solver="hierarchical"``, :mod:`luxsim.hierarchy`): the form factors
+  are links between clusters, so there are no half-ray estimates and no ``sigma_FF``; instead the
+  sum of the refinement oracle's link errors at each patch (:meth:`HierarchicalOperator.estimate`,
+  first order in a link's size over its distance; the range bound where its shadow rays
+  disagreed), carried through the inter-reflection by one more solve and gathered at the
+  sensors (:func:`luxsim.hierarchy.sensor_bound`), is added as a bounded part
+  (``CI95_HIERARCHICAL``).  Measured on the CIE 171 5.8 cube and the open-plan office it is
+  10-100x the actual error (docs/hierarchical.md).
 * **not included** (known, reported elsewhere, or the subject of open work): the solver
   residual (reported as ``solver.error_bound``, at most the preset's tolerance, far below the
   sampled part); the shadow resolution of a split photometric opening (one shadow ray per
@@ -45,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CI95_CONTENTS", "Z95", "pooled_half_sigma", "combined_sigma", "mesh_error_bound", "ci95_half_width",
+__all__ = ["CI95_CONTENTS", "CI95_HIERARCHICAL", "Z95", "pooled_half_sigma", "combined_sigma", "mesh_error_bound", "ci95_half_width",
            "MESH_ORDER"]
 
 #: Two-sided 95 % quantile of the normal distribution.
@@ -63,6 +71,13 @@ CI95_CONTENTS = (
     "visibility was decided (per sensor: direct_exact); NOT included: the solver residual "
     "(see solver.error_bound) and the shadow resolution of a split photometric opening. Defined in "
     "luxsim/error_budget.py")
+
+#: Appended to the note when the hierarchical solver ran (see the module docstring).
+CI95_HIERARCHICAL = (
+    " Hierarchical solver: no form-factor variance (links, not half-ray estimates); instead + the sum of "
+    "the refinement oracle's link errors at each patch carried through the inter-reflection to the sensors "
+    "(bounded part; conservative, docs/hierarchical.md); the leaf-level pair quadrature and its shadow rays "
+    "are not included.")
 
 CI95_WITHOUT_MESH = CI95_CONTENTS.replace(
     " + the estimated patch-size (discretisation) error of the inter-reflected light (Richardson from "

@@ -32,7 +32,7 @@ import numpy as np
 
 from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
-from .error_budget import CI95_CONTENTS, CI95_WITHOUT_MESH, mesh_error_bound
+from .error_budget import CI95_CONTENTS, CI95_HIERARCHICAL, CI95_WITHOUT_MESH, mesh_error_bound
 from .gather import gather_hits
 from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
@@ -318,7 +318,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                "energy_balance": balance.to_dict(),
                "form_factor_correction": ff.correction.to_dict() if ff.correction else None,
                "form_factor_escape_fraction": ff.escape_fraction,
-               "ci95_note": CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH,
+               "ci95_note": (CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH)
+               + (CI95_HIERARCHICAL if prep.hierarchy is not None else ""),
                "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative)",
                               "coarse_patch_edge_m": 2.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
                else None},
