@@ -5,7 +5,8 @@ Usage::
     python benchmarks/hierarchical.py [--n 2,4,8] [--quality draft] [--flat-rays 16,64,256]
         [--epsilons 0.05,0.01,0.002] [--reference-rays 1024] [--seed 1] [--out DIR]
 
-For each n the stage (:mod:`openplan`) is prepared once in a fresh process (mesh, Embree scene,
+``--cube 0.5,0.25`` runs the CIE 171 5.8 cube (rho 0.5, 100 floor sensors) at those patch
+edges instead of the office.  For each n the stage (:mod:`openplan`) is prepared once in a fresh process (mesh, Embree scene,
 direct light, gather rays: the parts both solvers share), then the transport is computed and
 solved in the same process for every setting, so all ratios come from one run on one (shared)
 machine:
@@ -19,7 +20,8 @@ Printed per setting: transport time (build + solve, wall s), links or non-zeros,
 numpy memory traced during the transport (``tracemalloc``: the matrix or the links, the rays
 and the correction's work arrays; Embree's own buffers are not traced), and the largest and mean
 relative error of the work-plane illuminance (direct + gathered inter-reflection, the same direct
-light and gather rays for all) against the reference -- plus, for the hierarchical runs, the
+light and gather rays for all) and of the patches' irradiance (area-weighted mean) against the
+reference -- plus, for the hierarchical runs, the
 stated error (the oracle's sum, through the inter-reflection, at the sensors) relative to
 the illuminance.  Writes ``DIR/hierarchical_<quality>.json``.
 """
@@ -50,8 +52,14 @@ def worker(stage: str, quality: str, seed: int, flat_rays: list[int], epsilons: 
     from luxsim.seeds import stage_rng
     from luxsim.transport.formfactors import split_form_factors
 
+    if stage.startswith("cube:"):  # the CIE 171 5.8 cube (benchmarks/scenes.py), rho 0.5, patch edge given
+        from scenes import closed_cube
+        edge = float(stage.split(":", 1)[1])
+        stage_obj, extra = closed_cube(0.5), {"patch_edge_m": edge, "min_divisions": 1}
+    else:
+        stage_obj, extra = stage, {}
     t0 = time.perf_counter()
-    prep = prepare(stage, quality, seed, rays_per_patch=1)  # shared geometry; its 1-ray flat F is discarded
+    prep = prepare(stage_obj, quality, seed, rays_per_patch=1, **extra)  # shared geometry; its 1-ray flat F is discarded
     shared_s = time.perf_counter() - t0 - prep.timings_s.get("form_factors", 0.0)
     p, q = prep.patches, prep.quality
     rho = prep.spectral.material_rho[p.material_index]
@@ -60,8 +68,17 @@ def worker(stage: str, quality: str, seed: int, flat_rays: list[int], epsilons: 
     closed = prep.scene.closed
     prep.form_factors = prep.form_factor_halves = None
 
+    A = p.areas_m2
+
     def work_plane(F, B):
         return Ed + gather_from_hits(prep.gather_hits, B).illuminance_lux.sum(axis=1)
+
+    def patch_irradiance(F, B):
+        return (E0 + F @ B).sum(axis=1)
+
+    def patch_errors(F, B):
+        e = np.abs(patch_irradiance(F, B) / ref_patch - 1)
+        return {"patch_max_err": float(e.max()), "patch_mean_err": float(A @ e / A.sum())}
 
     def flat(rays):
         ff, _ = split_form_factors(p, prep.caster, "monte-carlo", rays_per_patch=rays, hemicube_resolution=64,
@@ -76,6 +93,7 @@ def worker(stage: str, quality: str, seed: int, flat_rays: list[int], epsilons: 
     t0 = time.perf_counter()
     ff, B, solve_s = flat(reference_rays)
     ref = work_plane(ff.matrix, B)
+    ref_patch = patch_irradiance(ff.matrix, B)
     rows.append({"setting": f"reference {reference_rays}", "kind": "reference", "time_s": time.perf_counter() - t0,
                  "solve_s": solve_s, "links": int(ff.nnz), "peak_MiB": tracemalloc.get_traced_memory()[1] / 2 ** 20})
     del ff, B
@@ -87,7 +105,8 @@ def worker(stage: str, quality: str, seed: int, flat_rays: list[int], epsilons: 
         rows.append({"setting": f"flat {rays}", "kind": "flat", "rays_per_patch": rays,
                      "time_s": time.perf_counter() - t0, "solve_s": solve_s, "links": int(ff.nnz),
                      "peak_MiB": tracemalloc.get_traced_memory()[1] / 2 ** 20,
-                     "max_err": float(np.max(np.abs(E / ref - 1))), "mean_err": float(np.mean(np.abs(E / ref - 1)))})
+                     "max_err": float(np.max(np.abs(E / ref - 1))), "mean_err": float(np.mean(np.abs(E / ref - 1))),
+                     **patch_errors(ff.matrix, B)})
         del ff, B
     for eps in epsilons:
         tracemalloc.reset_peak()
@@ -106,7 +125,8 @@ def worker(stage: str, quality: str, seed: int, flat_rays: list[int], epsilons: 
                      "peak_MiB": peak, "operator_MiB": ff.matrix.memory_bytes / 2 ** 20,
                      "max_err": float(np.max(np.abs(E / ref - 1))), "mean_err": float(np.mean(np.abs(E / ref - 1))),
                      "stated_max_rel": float(np.max(stated / E)), "stated_mean_rel": float(np.mean(stated / E)),
-                     "covered": float(np.mean(np.abs(E - ref) <= stated)), "rounds": info.rounds})
+                     "covered": float(np.mean(np.abs(E - ref) <= stated)), "rounds": info.rounds,
+                     **patch_errors(ff.matrix, B)})
         del ff, B
     tracemalloc.stop()
     return {"patches": p.n, "sensors": int(len(Ed)), "shared_s": shared_s, "E_avg_lux": float(ref.mean()),
@@ -143,6 +163,7 @@ def equal_error(rows: list[dict]) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", default="2,4,8")
+    ap.add_argument("--cube", default="", help="instead of the office: the CIE 171 5.8 cube at these patch edges (m)")
     ap.add_argument("--quality", default="draft")
     ap.add_argument("--flat-rays", default="16,64,256")
     ap.add_argument("--epsilons", default="0.05,0.01,0.002")
@@ -161,10 +182,14 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = []
-    for n in (int(v) for v in args.n.split(",")):
-        stage = out / f"openplan_{n}.usda"
-        if not stage.exists():
-            build_openplan(n, stage)
+    for n in ([f"cube:{v}" for v in args.cube.split(",") if v] if args.cube else
+              [int(v) for v in args.n.split(",")]):
+        if isinstance(n, str):
+            stage = n
+        else:
+            stage = out / f"openplan_{n}.usda"
+            if not stage.exists():
+                build_openplan(n, stage)
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(stage), "--quality", args.quality,
                "--seed", str(args.seed), "--flat-rays", args.flat_rays, "--epsilons", args.epsilons,
                "--reference-rays", str(args.reference_rays)]
@@ -172,21 +197,25 @@ def main(argv=None) -> int:
         if proc.returncode != 0:
             print(f"n = {n}: error: {proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode}")
             continue
-        r = json.loads(proc.stdout.strip().splitlines()[-1]) | counts(n)
+        r = json.loads(proc.stdout.strip().splitlines()[-1])
+        r |= counts(n) if not isinstance(n, str) else {"n": n, "floor_m2": 16.0}
         results.append(r)
-        print(f"\nn = {n}: {r['floor_m2']:.0f} m², {r['patches']} patches, {r['sensors']} sensors, quality "
-              f"{args.quality}, E_avg {r['E_avg_lux']:.0f} lx; shared stages {r['shared_s']:.1f} s")
+        print(f"\n{'n = ' if not isinstance(n, str) else ''}{n}: {r['floor_m2']:.0f} m² floor, {r['patches']} patches, "
+              f"{r['sensors']} sensors, quality {args.quality}, E_avg {r['E_avg_lux']:.0f} lx; shared stages "
+              f"{r['shared_s']:.1f} s")
         print(f"{'setting':>16} {'time s':>7} {'solve s':>7} {'links/nnz':>10} {'per patch':>9} {'peak MiB':>8} "
-              f"{'max err':>8} {'mean err':>8} {'stated max':>10} {'stated mean':>11} {'covered':>7}")
+              f"{'max err':>8} {'mean err':>8} {'stated max':>10} {'stated mean':>11} {'covered':>7} {'patch max':>9} "
+              f"{'patch mean':>10}")
         for row in r["rows"]:
             st = (f"{row['stated_max_rel']:>10.2%} {row['stated_mean_rel']:>11.2%} {row['covered']:>7.3f}"
                   if row["kind"] == "hierarchical" else f"{'':>10} {'':>11} {'':>7}")
             err = (f"{row['max_err']:>8.2%} {row['mean_err']:>8.2%}" if "max_err" in row else f"{'-':>8} {'-':>8}")
+            pe = (f"{row['patch_max_err']:>9.2%} {row['patch_mean_err']:>10.2%}" if "patch_max_err" in row else "")
             print(f"{row['setting']:>16} {row['time_s']:>7.1f} {row['solve_s']:>7.2f} {row['links']:>10} "
-                  f"{row['links'] / r['patches']:>9.1f} {row['peak_MiB']:>8.0f} {err} {st}", flush=True)
+                  f"{row['links'] / r['patches']:>9.1f} {row['peak_MiB']:>8.0f} {err} {st} {pe}", flush=True)
         for line in equal_error(r["rows"]):
             print(line)
-    path = out / f"hierarchical_{args.quality}.json"
+    path = out / f"hierarchical_{args.quality}{'_cube' if args.cube else ''}.json"
     path.write_text(json.dumps(results, indent=1))
     print(f"\nwrote {path}")
     return 0
