@@ -36,8 +36,17 @@ from scipy.sparse.csgraph import connected_components
 
 from .sampling import triangle_areas, triangle_normals
 
-__all__ = ["SMALL_FRACTION", "MAX_SPREAD_DEG", "MIN_REGION_TRIANGLES", "cluster_labels", "fine_regions",
+__all__ = ["cluster_angle_for", "SMALL_FRACTION", "MAX_SPREAD_DEG", "MIN_REGION_TRIANGLES", "cluster_labels", "fine_regions",
            "normal_spread_deg", "rotate_directions"]
+
+
+def cluster_angle_for(cluster_max_angle_deg: float, form_factor_method: str, solver: str) -> float:
+    """The clustering angle a solve uses, degrees: the preset's, or 0 (off) where the transport
+    needs triangle patches -- the analytic form factors (point-to-triangle quadrature) and the
+    hierarchical solver (its leaf pairs use the patches' corners; docs/clustering.md)."""
+    if form_factor_method == "analytic" or solver == "hierarchical":
+        return 0.0
+    return float(cluster_max_angle_deg)
 
 #: Regions of mean triangle area below SMALL_FRACTION h^2/2 are clustered; pieces have edges <= SMALL_FRACTION h.
 SMALL_FRACTION = 0.5

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .cluster import cluster_angle_for
 from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
 from .quality import Quality
 from .sampling import triangle_areas
@@ -139,7 +140,7 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     -------
     MemoryEstimate
     """
-    n_uniform = count_patches(scene, edge_m, q.cluster_max_angle_deg if q.form_factor_method != "analytic" else 0.0)
+    n_uniform = count_patches(scene, edge_m, cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver))
     n_front = n_uniform
     N = int(n_uniform * (1.0 + 3.0 * ADAPTIVE_SPLIT_SHARE) ** q.adaptive_levels)
     J = max(1, len(scene.luminaires))

@@ -32,11 +32,13 @@ import numpy as np
 
 from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
-from .error_budget import CI95_CONTENTS, CI95_WITHOUT_MESH, mesh_error_bound
+from .error_budget import CI95_CONTENTS, CI95_HIERARCHICAL, CI95_WITHOUT_MESH, mesh_error_bound
 from .gather import gather_hits
+from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
 from .memory_guard import check_memory
 from .luminaires.openings import with_openings
+from .cluster import cluster_angle_for
 from .mesh import adaptive_subdivision, mesh_scene, patch_edge_for
 from .metrics import engineering_metrics
 from .observers import observer_grids
@@ -135,7 +137,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     report("mesh", 0.1)
     edge = patch_edge_for(scene, q.patch_edge_m, q.min_divisions)
     check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes)  # InputError before allocating
-    cluster_deg = q.cluster_max_angle_deg if q.form_factor_method != "analytic" else 0.0  # docs/clustering.md
+    cluster_deg = cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver)  # docs/clustering.md
     patches = mesh_scene(scene, edge, cluster_deg)
     if patches.n_degenerate_skipped:
         warnings.append(f"skipped {patches.n_degenerate_skipped} degenerate (zero-area) triangle(s)")
@@ -179,10 +181,16 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     clock.lap("direct")
 
     report("form factors", 0.35)
-    ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
-                                    hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
-                                    rng_a=stage_rng(seed, "form_factors_a"),
-                                    rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
+    hierarchy = None
+    if q.solver == "hierarchical":  # links instead of the flat matrix (docs/hierarchical.md)
+        ff, hierarchy = hierarchy_for_scene(patches, caster, setup, patch_direct, scene.closed,
+                                            stage_rng(seed, "hierarchy"))
+        halves = ()
+    else:
+        ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
+                                        hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
+                                        rng_a=stage_rng(seed, "form_factors_a"),
+                                        rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
     if ff.correction is not None:
         warnings.extend(ff.correction.warnings())
     clock.lap("form_factors")
@@ -197,7 +205,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
         sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err,
         sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound,
-        patch_textures=pt, patch_rho=patch_rho, patch_rho_error=patch_rho_err)
+        patch_textures=pt, patch_rho=patch_rho, patch_rho_error=patch_rho_err,
+        hierarchy=hierarchy)
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
@@ -339,7 +348,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         grids=grids,
         solver={"method": sol.method, "iterations": sol.iterations, "matvecs": sol.matvecs,
                 "converged": sol.converged, "tolerance": sol.tolerance,
-                "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message},
+                "residual": sol.residual, "error_bound": sol.error_bound, "message": sol.message}
+        | ({"hierarchy": prep.hierarchy.to_dict()} if prep.hierarchy is not None else {}),
         timings_s=timings | {"total": round(sum(timings.values()), 4)},
         warnings=warnings,
         spectral={"bands": setup.K, "band_edges_nm": setup.bands.edges_nm.tolist(), "reason": setup.bands.reason,
@@ -349,7 +359,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                "energy_balance": balance.to_dict(),
                "form_factor_correction": ff.correction.to_dict() if ff.correction else None,
                "form_factor_escape_fraction": ff.escape_fraction,
-               "ci95_note": CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH,
+               "ci95_note": (CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH)
+               + (CI95_HIERARCHICAL if prep.hierarchy is not None else ""),
                "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative)",
                               "coarse_patch_edge_m": 2.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
                else None},
@@ -360,7 +371,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         patches={"count": patches.n, "front": patches.n_front, "edge_m": prep.patch_edge_m,
                  "uniform_count": prep.n_uniform_patches, "adaptive_levels": q.adaptive_levels,
                  "form_factor_nnz": ff.nnz, "rays_per_patch": q.rays_per_patch,
-                 "form_factor_method": q.form_factor_method,
+                 "form_factor_method": "hierarchical" if prep.hierarchy is not None else q.form_factor_method,
                  "degenerate_skipped": patches.n_degenerate_skipped,
                  "texture_lookup": prep.patch_textures.summary() if prep.patch_textures is not None
                  else {"lookup": "prim"},

@@ -18,7 +18,8 @@ from .error_budget import ci95_half_width, combined_sigma, pooled_half_sigma
 from .gather import GatherResult, gather_from_hits
 from .mesh import Patches
 from .quality import Quality
-from .radiosity import SolveResult, solve_radiosity
+from .hierarchy import sensor_bound as hierarchy_sensor_bound
+from .radiosity import SolveResult, is_operator, solve_radiosity
 from .raycast import RayCaster
 from .scene import Scene
 from .spectral import SpectralSetup
@@ -80,6 +81,8 @@ class PreparedScene:
     patch_rho, patch_rho_error : ndarray (N, K) or None
         Band reflectance of the textured patches (rows of the others unused) and its estimated
         lookup error.
+    hierarchy : luxsim.hierarchy.HierarchyInfo or None
+        Set when ``form_factors`` are hierarchical links (solver ``hierarchical``).
     """
 
     scene: Scene
@@ -130,6 +133,7 @@ class PreparedScene:
         ratio = np.divide(rho[t], base, out=np.ones_like(base), where=base > 0)
         rho[t] = np.clip(self.patch_rho[t] * ratio, 0.0, 1.0)
         return rho
+    hierarchy: object | None = None
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""
@@ -203,11 +207,15 @@ class PreparedScene:
         t_bound = None
         if direct_bound and self.patch_rho_error is not None and self.patch_rho_error.any():
             t_bound = self._texture_bound(rho, E0, sol.radiosity, solver or q.solver, q.tolerance if tol is None else tol)
+        h_bound = None
+        if is_operator(self.form_factors.matrix):  # hierarchical links: their bound (docs/hierarchical.md)
+            h_bound = hierarchy_sensor_bound(self.form_factors.matrix, rho, sol.radiosity, self.patches.areas_m2,
+                                             self.gather_hits, q.tolerance if tol is None else tol)
         proxy = self.spectral.bands.proxy_error
         band_bound = (proxy * gat.illuminance_lux.sum(axis=1)) if np.isfinite(proxy) and proxy > 0 else None
         return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig, band_bound_lux=band_bound,
                           direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound,
-                          texture_bound_lux=t_bound)
+                          texture_bound_lux=t_bound, hierarchy_bound_lux=h_bound)
 
     def _texture_bound(self, rho: np.ndarray, E0: np.ndarray, B: np.ndarray, method: str, tol: float) -> np.ndarray:
         """The per-patch texture lookup's estimated error carried to the sensors, lx (S,).
@@ -258,6 +266,9 @@ class Evaluation:
     texture_bound_lux : ndarray (S,) or None
         The per-patch texture lookup's estimated error, carried through the inter-reflection to
         the sensors, lx (``evaluate(direct_bound=True)`` with ``texture_lookup="patch"``).
+    hierarchy_bound_lux : ndarray (S,) or None
+        Bound of the hierarchical links' error (solver ``hierarchical``), carried through the
+        inter-reflection to the sensors, lx (:func:`luxsim.hierarchy.sensor_bound`).
     """
 
     solution: SolveResult
@@ -273,6 +284,7 @@ class Evaluation:
     direct_bound_lux: np.ndarray | None = None
     reflected_direct_bound_lux: np.ndarray | None = None
     texture_bound_lux: np.ndarray | None = None
+    hierarchy_bound_lux: np.ndarray | None = None
 
     @property
     def illuminance_lux(self) -> np.ndarray:
@@ -288,4 +300,5 @@ class Evaluation:
     def ci95_lux(self) -> np.ndarray:
         """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
         return ci95_half_width(self.sigma_lux, self.mesh_bound_lux, self.band_bound_lux, self.direct_bound_lux,
-                               self.reflected_direct_bound_lux, self.texture_bound_lux)
+                               self.reflected_direct_bound_lux, self.texture_bound_lux,
+                               self.hierarchy_bound_lux)

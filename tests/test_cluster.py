@@ -244,3 +244,14 @@ def test_clustered_floor_renders_and_bakes_as_its_triangles(tmp_path):
     t = res.patch_table
     ref = float((p.areas_m2[on_rug] * t["illuminance_lux"][on_rug]).sum() / p.areas_m2[on_rug].sum())
     assert mean == pytest.approx(ref, rel=1e-5)
+
+
+def test_hierarchical_solver_runs_without_clusters():
+    """The hierarchical solver's leaf pairs use the patches' corners, so clustering is off for it
+    (docs/clustering.md): the fine floor keeps its triangles and the closed-room identity holds."""
+    sc, _ = room(20)
+    res = luxsim.solve(sc, quality="draft", seed=2, mesh_error=False, solver="hierarchical")
+    p = res.internals["patches"]
+    assert not p.is_cluster.any() and res.patches["clusters"] == 0
+    A, E0, E = p.areas_m2, res.internals["direct_lux"].sum(axis=1), res.internals["irradiance_lux"].sum(axis=1)
+    assert np.sum(A * E) == pytest.approx(np.sum(A * E0) / (1 - 0.5), rel=2e-3)
