@@ -50,8 +50,10 @@ from .scene_checks import check_scene
 from .seeds import stage_rng
 from .spectral import spectral_setup
 from .target import solve_to_target
-from .transport.direct import PROBE_FAR_FIELD_TOLERANCE, SENSOR_NEAR_FIELD_SIDES, direct_illuminance
+from .transport.direct import (PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, SENSOR_NEAR_FIELD_SIDES,
+                               direct_illuminance)
 from .transport.formfactors import split_form_factors
+from .transport.light_culling import culling_summary
 from .transport.patch_direct import patch_direct_illuminance
 
 __all__ = ["solve", "prepare", "load_scene"]
@@ -93,7 +95,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             band_tolerance: float | None = None, adaptive_levels: int | None = None,
             adaptive_threshold: float | None = None, form_factor_method: str | None = None,
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-            max_memory_bytes: int | None = None) -> PreparedScene:
+            max_memory_bytes: int | None = None, light_cull: float | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
@@ -110,7 +112,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                     direct_points_per_patch=direct_points_per_patch, solver=solver, tolerance=tolerance,
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
-                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
+                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
+                    light_cull=light_cull)
 
     report("read", 0.0)
     scene = load_scene(stage_or_path)
@@ -146,20 +149,25 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         def direct_probe(points, normals, occluders):
             return direct_illuminance(points, normals, scene.luminaires, RayCaster(occluders), rng_adaptive,
                                       q.emitter_subdivision, q.shadow_samples,
-                                      far_field_tolerance=PROBE_FAR_FIELD_TOLERANCE).sum(axis=1)
+                                      far_field_tolerance=PROBE_FAR_FIELD_TOLERANCE,
+                                      light_cull=max(q.light_cull, PROBE_LIGHT_CULL) if q.light_cull > 0 else 0.0
+                                      ).sum(axis=1)
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
         caster = RayCaster(patches.corners_m[:patches.n_front])
         clock.lap("adaptive")
 
     report("direct", 0.2)
+    patch_cull: list = []  # light culling (q.light_cull > 0): what was skipped, as bounds
     patch_direct, patch_bound = patch_direct_illuminance(
         patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"), q.direct_points_per_patch,
-        q.emitter_subdivision, q.shadow_samples, return_bound=True)
-    sensor_direct, near, sensor_direct_err, sensor_exact, sensor_bound = direct_illuminance(
+        q.emitter_subdivision, q.shadow_samples, return_bound=True, light_cull=q.light_cull, culling_out=patch_cull)
+    sensor_direct, near, sensor_direct_err, sensor_exact, sensor_bound, sensor_cull = direct_illuminance(
         sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
         q.sensor_shadow_rays, return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True,
-        return_exact=True, return_bound=True, near_field_sides=SENSOR_NEAR_FIELD_SIDES)
+        return_exact=True, return_bound=True, near_field_sides=SENSOR_NEAR_FIELD_SIDES, light_cull=q.light_cull,
+        return_culling=True)
+    patch_cull = patch_cull[0] if patch_cull else None
     reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
     clock.lap("direct")
 
@@ -181,7 +189,10 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
         sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err,
-        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound)
+        sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound,
+        sensor_cull_bound_lux=sensor_cull.skipped_bound_lux if sensor_cull is not None else None,
+        patch_cull_bound_lux=patch_cull.skipped_bound_lux if patch_cull is not None else None,
+        culling=culling_summary(patch_cull, sensor_cull))
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
@@ -195,7 +206,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
           band_tolerance: float | None = None, adaptive_levels: int | None = None,
           adaptive_threshold: float | None = None, form_factor_method: str | None = None,
           hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
-          max_memory_bytes: int | None = None) -> Results:
+          max_memory_bytes: int | None = None, light_cull: float | None = None) -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -227,7 +238,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
         What ``target_error`` applies to: every sensor (default) or each grid's E_avg / E_min.
     patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
     direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
-    form_factor_method, hemicube_resolution, sensor_shadow_rays : optional
+    form_factor_method, hemicube_resolution, sensor_shadow_rays, light_cull : optional
         Override the preset's knob of the same name (``None``: keep it); units and meaning in
         :class:`luxsim.quality.Quality`.
     max_memory_bytes : int, optional
@@ -244,7 +255,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                     direct_points_per_patch=direct_points_per_patch, solver=solver, tolerance=tolerance,
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
-                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays)
+                    hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
+                    light_cull=light_cull)
     scene = load_scene(stage_or_path)
     if target_error is None:
         return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes)
@@ -277,7 +289,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         clock.lap("mesh_error")
 
     grids = grid_results(prep.grids, ev, setup, prep.near_field, [l.path for l in scene.luminaires],
-                         prep.sensor_direct_exact)
+                         prep.sensor_direct_exact, prep.sensor_cull_bound_lux)
     report("engineering metrics", 0.97)
     grids, engineering = engineering_metrics(prep, ev, grids, coarse_pair)  # docs/engineering-metrics.md
     clock.lap("engineering")
@@ -321,7 +333,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                  "uniform_count": prep.n_uniform_patches, "adaptive_levels": q.adaptive_levels,
                  "form_factor_nnz": ff.nnz, "rays_per_patch": q.rays_per_patch,
                  "form_factor_method": q.form_factor_method,
-                 "degenerate_skipped": patches.n_degenerate_skipped},
+                 "degenerate_skipped": patches.n_degenerate_skipped, "light_culling": prep.culling},
         internals={"patches": patches, "radiosity_lm_m2": sol.radiosity, "direct_lux": ev.E0,
                    "irradiance_lux": incident, "rho": ev.rho, "form_factors": ff, "scene": scene,
                    "form_factor_halves": prep.form_factor_halves},

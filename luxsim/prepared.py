@@ -74,6 +74,13 @@ class PreparedScene:
     sensor_direct_bound_lux, patch_direct_bound_lux : ndarray (S or N, n_luminaires)
         Bound of the quadrature error of the direct light over a photometric opening (the
         far-field rule or its split), lx (0 for other luminaires).
+    sensor_cull_bound_lux, patch_cull_bound_lux : ndarray (S or N, n_luminaires) or None
+        Influence bound of each (receiver, luminaire) pair that light culling skipped, lx (0 for
+        evaluated pairs; patches: the mean over the patch's points); None: nothing culled
+        (:mod:`luxsim.transport.light_culling`).
+    culling : dict or None
+        What culling did (luminaires per receiver, pairs, the achieved relative bound), for
+        results.json.
     """
 
     scene: Scene
@@ -101,6 +108,9 @@ class PreparedScene:
     sensor_direct_exact: np.ndarray | None = None
     sensor_direct_bound_lux: np.ndarray | None = None
     patch_direct_bound_lux: np.ndarray | None = None
+    sensor_cull_bound_lux: np.ndarray | None = None
+    patch_cull_bound_lux: np.ndarray | None = None
+    culling: dict | None = None
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""
@@ -131,7 +141,8 @@ class PreparedScene:
         direct_bound : bool
             Also carry the patches' direct-light quadrature bound through the inter-reflection
             (one more solve, with the bound as the source: the system's operator is positive,
-            so its solution bounds the error of B) to a bound at the sensors.
+            so its solution bounds the error of B) to a bound at the sensors; the same for the
+            patches' light-culling bound (one more solve).
         callback : callable(iteration, residual, B), optional
             Called by the solver after each iteration.
 
@@ -168,14 +179,29 @@ class PreparedScene:
             exact = self.sensor_direct_exact.all(axis=1) if n_lum else np.ones(len(self.gather_hits), bool)
         if self.sensor_direct_bound_lux is not None and n_lum:
             d_bound = (self.sensor_direct_bound_lux * scale[None]).sum(axis=1)
+        sources = []  # bound sources carried through the inter-reflection, each (N, K)
         if direct_bound and self.patch_direct_bound_lux is not None and n_lum and self.patch_direct_bound_lux.any():
-            s_b = solve_radiosity(self.form_factors.matrix, rho, self.patch_direct_bound_lux @ frac,
-                                  self.patches.areas_m2, method=solver or q.solver, tol=q.tolerance if tol is None else tol)
-            r_bound = gather_from_hits(self.gather_hits, s_b.radiosity).illuminance_lux.sum(axis=1)
+            sources.append(("quadrature", self.patch_direct_bound_lux @ frac))
+        if direct_bound and self.patch_cull_bound_lux is not None and n_lum and self.patch_cull_bound_lux.any():
+            sources.append(("culling", self.patch_cull_bound_lux @ frac))
+        reflected = {}
+        for name, src in sources:  # one solve each, the bound as its source
+            s_b = solve_radiosity(self.form_factors.matrix, rho, src, self.patches.areas_m2,
+                                  method=solver or q.solver, tol=q.tolerance if tol is None else tol)
+            reflected[name] = gather_from_hits(self.gather_hits, s_b.radiosity).illuminance_lux.sum(axis=1)
+        r_bound = reflected.get("quadrature")
+        c_bound = None
+        if self.sensor_cull_bound_lux is not None and n_lum:
+            c_bound = (self.sensor_cull_bound_lux * scale[None]).sum(axis=1)
+            if exact is not None:  # a sensor with a skipped pair of positive bound is bounded, not exact
+                exact = exact & ~(self.sensor_cull_bound_lux > 0).any(axis=1)
+        if "culling" in reflected:
+            c_bound = reflected["culling"] if c_bound is None else c_bound + reflected["culling"]
         proxy = self.spectral.bands.proxy_error
         band_bound = (proxy * gat.illuminance_lux.sum(axis=1)) if np.isfinite(proxy) and proxy > 0 else None
         return Evaluation(sol, rho, E0, Ed_lum, gat, ff_sigma, d_sig, band_bound_lux=band_bound,
-                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound)
+                          direct_exact=exact, direct_bound_lux=d_bound, reflected_direct_bound_lux=r_bound,
+                          cull_bound_lux=c_bound)
 
 
 @dataclass
@@ -209,6 +235,10 @@ class Evaluation:
     reflected_direct_bound_lux : ndarray (S,) or None
         That bound for the patches' direct light, carried through the inter-reflection to the
         sensors, lx (``evaluate(direct_bound=True)``).
+    cull_bound_lux : ndarray (S,) or None
+        Light-culling bound: the skipped pairs' influence bounds at the sensor plus (with
+        ``evaluate(direct_bound=True)``) the patches' skipped bounds carried through the
+        inter-reflection, lx (:mod:`luxsim.transport.light_culling`).
     """
 
     solution: SolveResult
@@ -223,6 +253,7 @@ class Evaluation:
     direct_exact: np.ndarray | None = None
     direct_bound_lux: np.ndarray | None = None
     reflected_direct_bound_lux: np.ndarray | None = None
+    cull_bound_lux: np.ndarray | None = None
 
     @property
     def illuminance_lux(self) -> np.ndarray:
@@ -238,4 +269,4 @@ class Evaluation:
     def ci95_lux(self) -> np.ndarray:
         """Half-width of the 95 % interval, lx (what it contains: :mod:`luxsim.error_budget`)."""
         return ci95_half_width(self.sigma_lux, self.mesh_bound_lux, self.band_bound_lux, self.direct_bound_lux,
-                               self.reflected_direct_bound_lux)
+                               self.reflected_direct_bound_lux, self.cull_bound_lux)

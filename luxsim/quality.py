@@ -58,6 +58,11 @@ class Quality:
         Shadow rays from each sensor towards each area or spherical luminaire (sensors are few,
         so they get many more than patches: penumbrae at sensors are resolved, and their noise
         is part of ci95_lux).
+    light_cull : float
+        Many-light culling (:mod:`luxsim.transport.light_culling`), dimensionless: at every patch
+        point and sensor the luminaires whose influence bounds sum to at most this fraction of
+        the computed direct illuminance are skipped (the skipped part is a bound in ci95_lux,
+        ``ci95_culling_lux``); 0 evaluates every pair (``reference``).
     """
 
     name: str
@@ -76,6 +81,7 @@ class Quality:
     form_factor_method: str = "monte-carlo"
     hemicube_resolution: int = 64
     sensor_shadow_rays: int = 256
+    light_cull: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -85,19 +91,20 @@ PRESETS: dict[str, Quality] = {
     "draft": Quality(
         name="draft", patch_edge_m=0.5, min_divisions=6, rays_per_patch=64, gather_rays=256,
         emitter_subdivision=3, shadow_samples=4, direct_points_per_patch=1, tolerance=1e-4,
-        band_tolerance=0.02, sensor_shadow_rays=64),
+        band_tolerance=0.02, sensor_shadow_rays=64, light_cull=5e-3),
     "standard": Quality(
         name="standard", patch_edge_m=0.25, min_divisions=10, rays_per_patch=256, gather_rays=1024,
         emitter_subdivision=4, shadow_samples=8, direct_points_per_patch=4, tolerance=1e-6,
-        band_tolerance=0.005, adaptive_levels=1, sensor_shadow_rays=2048),
+        band_tolerance=0.005, adaptive_levels=1, sensor_shadow_rays=2048, light_cull=2e-3),
     "high": Quality(
         name="high", patch_edge_m=0.15, min_divisions=16, rays_per_patch=1024, gather_rays=4096,
         emitter_subdivision=6, shadow_samples=16, direct_points_per_patch=9, tolerance=1e-7,
-        band_tolerance=0.002, adaptive_levels=2, sensor_shadow_rays=4096),
+        band_tolerance=0.002, adaptive_levels=2, sensor_shadow_rays=4096, light_cull=1e-3),
     "reference": Quality(
         name="reference", patch_edge_m=0.1, min_divisions=24, rays_per_patch=2048, gather_rays=16384,
         emitter_subdivision=8, shadow_samples=32, direct_points_per_patch=9, tolerance=1e-9,
-        band_tolerance=0.0005, adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096),
+        band_tolerance=0.0005, adaptive_levels=2, adaptive_threshold=0.1, sensor_shadow_rays=4096,
+        light_cull=0.0),
 }
 
 
@@ -122,6 +129,7 @@ _DOMAINS: dict[str, tuple[str, float, bool, float | None]] = {
     "adaptive_threshold": ("float", 0.0, False, None),
     "hemicube_resolution": ("int", 2, True, 4096),
     "sensor_shadow_rays": ("int", 1, True, None),
+    "light_cull": ("float", 0.0, True, 0.5),
 }
 
 
@@ -185,6 +193,7 @@ CI95_PARTS: dict[str, str] = {
     "shadow": "sensor_shadow_rays",
     "mesh": "patch_edge_m",
     "band": "band_tolerance",
+    "culling": "light_cull",
 }
 
 #: Bound parts of ci95 no knob refines (the photometric quadrature, docs/direct-light.md): they
@@ -212,6 +221,7 @@ PART_COST_STAGES: dict[str, tuple[str, ...]] = {
     "shadow": ("direct",),
     "mesh": ("mesh", "adaptive", "direct", "form_factors", "solve", "mesh_error", "gather_rays"),
     "band": ("spectral", "solve"),
+    "culling": ("direct",),
 }
 
 
@@ -226,7 +236,7 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
                    costs_s: dict[str, float] | None = None) -> tuple[Quality, dict[str, tuple[float, float]]]:
     """The next settings for ``--target-error``: shrink the parts of the widest interval at least cost.
 
-    ci95 = sqrt(gather^2 + form_factor^2 + shadow^2) + mesh + band + the bounds no knob refines
+    ci95 = sqrt(gather^2 + form_factor^2 + shadow^2) + mesh + band + culling + the bounds no knob refines
     (:data:`UNREFINED_BOUNDS`; all relative at the worst sensor).  The plan shrinks each part ``p``
     of size ``v_p`` by a factor ``k_p <= 1`` so that ``sum k_p v_p`` (the parts added linearly, an
     upper bound of the quadrature) is 0.8 x the target, at the least cost ``sum c_p / k_p^2``
@@ -234,7 +244,7 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     patches grow as 1 / k^2): Lagrange gives ``k_p = mu (c_p / v_p)^(1/3)``, so a cheap part (a
     few gather rays) is shrunk more than an expensive one (the mesh).  Parts under 5 % of the
     whole, and the unrefined bounds, keep their size.  Ray counts x (1 / k)^2 (a power of 4, at
-    most ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance x k;
+    most ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance and light_cull x k;
     a part with k > 0.9 is left alone.  Without ``costs_s`` every part costs the same.
 
     Parameters
@@ -258,7 +268,7 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
         knob -> (old, new).
     """
     sampled = float(np.sqrt(sum(parts_rel.get(p, 0.0) ** 2 for p in ("gather", "form_factor", "shadow"))))
-    total = sampled + sum(parts_rel.get(p, 0.0) for p in ("mesh", "band") + UNREFINED_BOUNDS)
+    total = sampled + sum(parts_rel.get(p, 0.0) for p in ("mesh", "band", "culling") + UNREFINED_BOUNDS)
     if total <= target_rel or total <= 0:
         return q, {}
     budget = 0.8 * target_rel - sum(parts_rel.get(p, 0.0) for p in UNREFINED_BOUNDS)
@@ -289,7 +299,7 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
             value = patch_edge_used_m * max(kp, 1.0 / np.sqrt(MAX_STEP))
             new[knob] = value
             new["min_divisions"] = 1  # the edge is now set explicitly
-        elif part == "band":
+        elif part in ("band", "culling"):
             value = old * kp
             new[knob] = value
         else:

@@ -329,7 +329,8 @@ def surface_photometry(scene: "Scene", patches: "Patches", incident: np.ndarray,
 
 
 def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", near_field: np.ndarray,
-                 luminaire_paths: list[str], direct_exact: np.ndarray | None = None) -> list[GridResult]:
+                 luminaire_paths: list[str], direct_exact: np.ndarray | None = None,
+                 cull_bound_lux: np.ndarray | None = None) -> list[GridResult]:
     """Per-grid results of one evaluation: total, direct and indirect lux, ci95, colour.
 
     Parameters
@@ -345,7 +346,11 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
     luminaire_paths : list of str
     direct_exact : ndarray (S, n_luminaires), bool, optional
         Pairs whose direct light had no sampled visible fraction; the others are listed per
-        sensor as ``direct_sampled_luminaires`` (sensor-level ``direct_exact``: none sampled).
+        sensor as ``direct_sampled_luminaires`` (sensor-level ``direct_exact``: none sampled
+        and none culled with a positive bound).
+    cull_bound_lux : ndarray (S, n_luminaires), optional
+        Influence bounds of the pairs light culling skipped (0: evaluated or provably dark);
+        counted per sensor as ``direct_culled_luminaires``.
 
     Returns
     -------
@@ -364,9 +369,12 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
              "band": evaluation.band_bound_lux if evaluation.band_bound_lux is not None else zero,
              "direct_bound": evaluation.direct_bound_lux if evaluation.direct_bound_lux is not None else zero,
              "reflected_bound": (evaluation.reflected_direct_bound_lux
-                                 if evaluation.reflected_direct_bound_lux is not None else zero)}
+                                 if evaluation.reflected_direct_bound_lux is not None else zero),
+             "culling": evaluation.cull_bound_lux if getattr(evaluation, "cull_bound_lux", None) is not None else zero}
     if direct_exact is None:
         direct_exact = np.ones(Ed_lum.shape, dtype=bool)
+    culled = (np.asarray(cull_bound_lux) > 0 if cull_bound_lux is not None
+              else np.zeros(Ed_lum.shape, dtype=bool))
     XYZ = Ed_lum @ setup.luminaire_xyz_per_lux + gat.illuminance_lux @ setup.band_xyz_per_lux
     xy, cct = chromaticity(XYZ) if len(XYZ) else (np.zeros((0, 2)), np.zeros(0))
     out, start = [], 0
@@ -381,7 +389,8 @@ def grid_results(grids: list, evaluation: "Evaluation", setup: "SpectralSetup", 
                    **{f"ci95_{name}_lux": v[sl] for name, v in parts.items()},
                    "near_field_luminaires": [[luminaire_paths[j] for j in np.flatnonzero(r)]
                                              for r in near_field[sl]],
-                   "direct_exact": direct_exact[sl].all(axis=1),
+                   "direct_exact": direct_exact[sl].all(axis=1) & ~culled[sl].any(axis=1),
+                   "direct_culled_luminaires": culled[sl].sum(axis=1),
                    "direct_sampled_luminaires": [[luminaire_paths[j] for j in np.flatnonzero(~r)]
                                                  for r in direct_exact[sl]]}))
     return out

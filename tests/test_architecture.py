@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, int]] = [
     ("luxsim.shading", 2), ("luxsim.tonemap", 2), ("luxsim.camera", 2),
     ("luxsim.usd", 3), ("luxsim.usd.stage_options", 3), ("luxsim.usd.shaping_attrs", 3),
     ("luxsim.usd.materials", 3), ("luxsim.usd.textures", 3),
-    ("luxsim.luminaires", 3), ("luxsim.luminaires.shaping", 3), ("luxsim.luminaires.openings", 3), ("luxsim.transport", 3), ("luxsim.radiosity", 3),
+    ("luxsim.luminaires", 3), ("luxsim.luminaires.shaping", 3), ("luxsim.luminaires.openings", 3), ("luxsim.transport", 3), ("luxsim.transport.light_culling", 3), ("luxsim.radiosity", 3),
     ("luxsim.observers", 2), ("luxsim.requirements", 2),
     ("luxsim.gather", 3), ("luxsim.scene_checks", 3),
     ("luxsim.prepared", 4), ("luxsim.memory_guard", 4), ("luxsim.results", 4), ("luxsim.target", 4), ("luxsim.energy", 4), ("luxsim.report", 4),

@@ -28,9 +28,10 @@ from ..luminaires import luminaire_model
 from ..luminaires.photometric import FAR_FIELD_TOLERANCE, PhotometricModel
 from ..raycast import RayCaster
 from ..scene import Luminaire
+from .light_culling import culled_direct
 
 __all__ = ["direct_illuminance", "FAR_FIELD_TOLERANCE", "PATCH_FAR_FIELD_TOLERANCE", "PROBE_FAR_FIELD_TOLERANCE",
-           "SENSOR_NEAR_FIELD_SIDES"]
+           "SENSOR_NEAR_FIELD_SIDES", "PROBE_LIGHT_CULL"]
 
 PATCH_FAR_FIELD_TOLERANCE = 1e-2
 """Far-field tolerance for patch receivers (dimensionless): their direct term only feeds the
@@ -48,6 +49,10 @@ which patches to split (corners differing from the centre by more than ``adaptiv
 15 % at standard) and are never reported; the bound is 4-9x the actual error, so its values are
 within ~2 %, as good as the former 5x rule's."""
 
+PROBE_LIGHT_CULL = 1e-2
+"""Light-culling tolerance of the adaptive-subdivision probe when culling is on (the larger of
+this and the preset's ``light_cull``): its values only decide which patches to split."""
+
 
 def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: list[Luminaire],
                        caster: RayCaster | None, rng: np.random.Generator,
@@ -55,7 +60,8 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
                        return_near_field: bool = False, shadow_rays: int | None = None,
                        return_stderr: bool = False, return_exact: bool = False, return_bound: bool = False,
                        far_field_tolerance: float = FAR_FIELD_TOLERANCE,
-                       near_field_sides: int | None = None) -> np.ndarray | tuple[np.ndarray, ...]:
+                       near_field_sides: int | None = None, light_cull: float = 0.0,
+                       return_culling: bool = False) -> np.ndarray | tuple[np.ndarray, ...]:
     """Direct illuminance at points from each luminaire.
 
     Parameters
@@ -92,6 +98,14 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
         Most pieces per side a photometric opening is split into (default
         ``2 * emitter_subdivision``); where even that split's bound exceeds the tolerance the
         bound that remains is returned.
+    light_cull : float
+        > 0 (and more than one luminaire): evaluate only the luminaires that matter at each
+        receiver; the skipped ones' influence bounds sum to at most this fraction of the
+        computed value (:func:`luxsim.transport.light_culling.culled_direct`), dimensionless.
+        The kept pairs are evaluated exactly as without culling.  0: every pair.
+    return_culling : bool
+        Also return the :class:`~luxsim.transport.light_culling.CullReport` (None when nothing
+        was culled).
 
     Returns
     -------
@@ -110,6 +124,8 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
         With ``return_bound``: ``|E - E_true| <= bound`` for the quadrature of the emission over
         the luminous opening (0 for area emitters, points and spheres, whose unoccluded value is
         exact), lx.
+    culling : CullReport or None
+        With ``return_culling``.
 
     Raises
     ------
@@ -126,15 +142,26 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
     n_area = shadow_rays if shadow_rays is not None else emitter_subdivision ** 2
     sides = 2 * emitter_subdivision if near_field_sides is None else int(near_field_sides)
     models = [luminaire_model(lum) for lum in luminaires]  # InputError for an unknown kind
-    for j, model in enumerate(models):  # few luminaires; each call is vectorised over points
-        if model.flux_lm == 0:
-            continue
-        kw = {"tolerance": far_field_tolerance} if isinstance(model, PhotometricModel) else {}
-        res = model.direct_illuminance_detailed(pts, nrm, caster, rng, shadow_rays=n_area,
-                                                shadow_samples=shadow_samples,
-                                                near_field_sides=sides, **kw)
-        out[:, j], near[:, j], err[:, j], exact[:, j] = res.E_lux, res.near_field, res.stderr_lux, res.exact
-        bound[:, j] = res.absolute_bound()
+    report = None
+    if light_cull > 0 and len(models) > 1:  # many luminaires: only the pairs that matter
+
+        def evaluate(j: int, idx: np.ndarray):
+            kw = {"tolerance": far_field_tolerance} if isinstance(models[j], PhotometricModel) else {}
+            return models[j].direct_illuminance_detailed(pts[idx], nrm[idx], caster, rng, shadow_rays=n_area,
+                                                         shadow_samples=shadow_samples, near_field_sides=sides,
+                                                         **kw)
+
+        out, near, err, exact, bound, report = culled_direct(pts, nrm, models, evaluate, light_cull)
+    else:
+        for j, model in enumerate(models):  # few luminaires; each call is vectorised over points
+            if model.flux_lm == 0:
+                continue
+            kw = {"tolerance": far_field_tolerance} if isinstance(model, PhotometricModel) else {}
+            res = model.direct_illuminance_detailed(pts, nrm, caster, rng, shadow_rays=n_area,
+                                                    shadow_samples=shadow_samples,
+                                                    near_field_sides=sides, **kw)
+            out[:, j], near[:, j], err[:, j], exact[:, j] = res.E_lux, res.near_field, res.stderr_lux, res.exact
+            bound[:, j] = res.absolute_bound()
     res = (out,)
     if return_near_field:
         res += (near,)
@@ -144,4 +171,6 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
         res += (exact,)
     if return_bound:
         res += (bound,)
+    if return_culling:
+        res += (report,)
     return res if len(res) > 1 else out

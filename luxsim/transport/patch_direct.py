@@ -16,7 +16,8 @@ __all__ = ["patch_direct_illuminance"]
 def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], caster: RayCaster,
                              rng: np.random.Generator, points_per_patch: int, emitter_subdivision: int,
                              shadow_samples: int, far_field_tolerance: float = PATCH_FAR_FIELD_TOLERANCE,
-                             return_bound: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                             return_bound: bool = False, light_cull: float = 0.0,
+                             culling_out: list | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Direct illuminance averaged over each patch, per luminaire, lx.
 
     The mean over ``points_per_patch`` stratified points of the patch (1 = its centroid: the
@@ -40,6 +41,13 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
         carried into the sensors' interval).
     return_bound : bool
         Also return the patch mean of the points' quadrature bounds.
+    light_cull : float
+        Many-light culling tolerance (:func:`~luxsim.transport.direct.direct_illuminance`): at
+        every receiving point the skipped part is <= light_cull x the computed value, so also
+        for each patch mean; 0: every pair.
+    culling_out : list, optional
+        Receives (appended) the :class:`~luxsim.transport.light_culling.CullReport` with the
+        patch means of the points' skipped bounds, (N, n_luminaires) lx (None without culling).
 
     Returns
     -------
@@ -56,9 +64,12 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
     else:
         pts = points_on_triangles(patches.corners_m, n, rng).reshape(-1, 3)
         nrm = np.repeat(patches.normals, n, axis=0)
-    E, bound = direct_illuminance(pts, nrm, luminaires, caster, rng, emitter_subdivision, shadow_samples,
-                                  return_bound=True, far_field_tolerance=far_field_tolerance)
+    E, bound, report = direct_illuminance(pts, nrm, luminaires, caster, rng, emitter_subdivision, shadow_samples,
+                                          return_bound=True, far_field_tolerance=far_field_tolerance,
+                                          light_cull=light_cull, return_culling=True)
     E = E.reshape(patches.n, max(n, 1), -1).mean(axis=1)
+    if culling_out is not None:
+        culling_out.append(report.mean_over(max(n, 1)) if report is not None else None)
     if return_bound:
         return E, bound.reshape(patches.n, max(n, 1), -1).mean(axis=1)
     return E

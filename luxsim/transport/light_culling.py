@@ -1,0 +1,361 @@
+"""Many luminaires at bounded error: each receiver evaluates the luminaires that matter.
+
+For every (receiver, luminaire) pair an **influence bound** ``b`` (an upper bound of the
+unoccluded direct illuminance that luminaire can produce at that receiver, lx) is computed from
+a few numbers per luminaire -- vectorised over receivers, no shadow rays, no contour integrals:
+
+* **Lambertian area emitters** (luminance ``L = Phi / (pi A)``, bounding sphere of centre ``c``
+  and radius ``r`` around the emitting triangles, receiver at distance ``d = |c - x|``, receiver
+  normal ``n_r``): every emitter point ``y`` has ``|y - x| >= d - r`` and
+  ``n_r . (y - x) <= n_r . (c - x) + r``, so ``cos theta_r <= k_r = clip((n_r . (c - x) + r) / (d - r), 0, 1)``.
+  For a **planar** emitter (all triangles share the plane normal ``m``), ``cos theta_e = h / |y - x|``
+  with ``h = m . (x - c)`` (``|h|`` when two-sided; 0 behind a one-sided emitter), so the contour
+  integral is at most ``L A_1 h k_r / (d - r)^3`` (``A_1`` one face's area); for other shapes at
+  most ``L A k_r / (d - r)^2``.  Either is capped by ``pi L`` (the projected solid angle of a
+  hemisphere), which also covers ``d <= r``.
+* **point, sphere and photometric** luminaires: ``I_max k_r / (d - r)^2`` with ``I_max`` the
+  largest intensity (``Phi / 4 pi`` isotropic; the web's largest table value -- its bilinear
+  interpolant never exceeds it -- times the flux scale), ``r`` the sphere radius or the
+  opening's radius about the luminaire origin (the near-field sub-sources lie in it); a
+  distribution of unknown kind is never culled (``b = inf``).
+
+**Selection** (two passes, both vectorised; the evaluation is grouped by luminaire):
+
+1. Per receiver, the luminaires are sorted by ``b``; the smallest ones are skipped as long as
+   their bound sum ``S`` stays <= ``tol / PASS1_SAFETY`` x the bound sum of the kept ones.  The
+   kept pairs are evaluated (shadow rays only for them): illuminance ``E``.
+2. Receivers where ``S > tol E`` (the bounds over-estimate the kept ones' share, or the kept
+   luminaires are hidden) skip only as many as keep ``S <= tol E`` with the ``E`` of pass 1
+   (``E = 0``: none), and the newly kept pairs are evaluated.  ``E`` only grows, so afterwards
+   **every receiver has S <= tol E** (E the computed direct illuminance; its shadow-ray noise
+   is in ci95 separately).
+
+Pairs whose bound is 0 (the luminaire's bounding sphere below the receiver's horizon, or the
+receiver behind a one-sided planar emitter) are skipped at any tolerance > 0: they contribute
+exactly nothing.  The kept pairs go through the luminaire's own evaluation unchanged (exact
+contour integrals, adaptive penumbrae, the photometric near field with its quadrature bound):
+culling never turns exact light into approximate light, it only leaves pairs out.
+
+The skipped part is a **bound**, not an estimate: the computed value is low by at most the
+skipped pairs' bounds (lx, kept per pair, so a flux scale applies to them exactly).  At sensors
+they enter ci95 directly; the patches' (patch means of their points' bounds) are carried through
+the inter-reflection by one more radiosity solve with them as its source, as the photometric
+quadrature bound is (the operator ``(I - rho F)^-1 rho`` is positive).  Both together are the
+``culling`` part of ci95 (``ci95_culling_lux``, :mod:`luxsim.error_budget`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..luminaires import LuminaireModel
+from ..luminaires.base import DirectResult
+
+__all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary"]
+
+#: Pass 1 skips while the skipped bound sum is <= tol / PASS1_SAFETY of the kept bound sum (the
+#: bounds over-estimate the near luminaires by ~2-3x, so most receivers then pass the test S <= tol E).
+PASS1_SAFETY = 4.0
+
+_PAIRS_PER_CHUNK = 2_000_000  # receiver x luminaire bounds held at once
+
+
+@dataclass(frozen=True)
+class InfluenceBounds:
+    """Per-luminaire numbers of the influence bound (see the module docstring).
+
+    Attributes
+    ----------
+    centre_m : ndarray (J, 3)
+    radius_m : ndarray (J,)
+    peak_lux_m2 : ndarray (J,)
+        Area emitters: ``L A_1`` (planar) or ``L A`` (other), cd; points: ``I_max``, cd.
+    cap_lux : ndarray (J,)
+        Largest possible illuminance (``pi L`` for area emitters, inf for points), lx.
+    plane_normal : ndarray (J, 3)
+        Emitting normal of planar area emitters (zeros otherwise).
+    planar : ndarray (J,), bool
+    two_sided : ndarray (J,), bool
+    """
+
+    centre_m: np.ndarray
+    radius_m: np.ndarray
+    peak_lux_m2: np.ndarray
+    cap_lux: np.ndarray
+    plane_normal: np.ndarray
+    planar: np.ndarray
+    two_sided: np.ndarray
+
+    def bounds(self, points_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Influence bound of every luminaire at each receiver, lx, shape (P, J)."""
+        x = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 3)
+        nr = np.asarray(normals, dtype=np.float64).reshape(-1, 1, 3)
+        v = self.centre_m[None] - x                                    # (P, J, 3) receiver -> centre
+        d = np.sqrt(np.einsum("pjc,pjc->pj", v, v))
+        r = self.radius_m[None]
+        gap = d - r
+        far = gap > 0
+        g = np.where(far, gap, 1.0)
+        k_r = np.clip((np.einsum("pjc,pjc->pj", v, nr) + r) / g, 0.0, 1.0)
+        h = -np.einsum("pjc,jc->pj", v, self.plane_normal)            # m . (x - c)
+        h = np.where(self.two_sided[None], np.abs(h), np.maximum(h, 0.0))
+        geo = np.where(self.planar[None], h / g, 1.0)
+        b = self.peak_lux_m2[None] * k_r * geo / g ** 2
+        b = np.where(far, np.minimum(b, self.cap_lux[None]), self.cap_lux[None])
+        return np.where(k_r > 0, b, np.where(far, 0.0, b))
+
+
+def _intensity_max_cd(model: LuminaireModel) -> float:
+    """Largest far-field intensity of a point-like model, cd (inf when unknown: never culled).
+
+    A photometric web's bilinear interpolant never exceeds its largest tabulated value
+    (``peak_cd``; a lamp-tilt factor is already in the table); a UsdLux-shaped distribution is
+    ``I0 x base x shaping`` with ``base <= 1``, a cone factor ``<= 1`` and a focus factor
+    ``<= max(1, focusTint)``.
+    """
+    lum = model.luminaire
+    dist = lum.distribution
+    if dist is None:
+        return lum.flux_lm / (4.0 * np.pi)
+    dflux = float(getattr(dist, "flux_lm", 0.0))
+    scale = lum.flux_lm / dflux if dflux > 0 else 0.0
+    shaping = getattr(dist, "shaping", None)
+    if shaping is not None and hasattr(dist, "i0_cd"):
+        return scale * float(dist.i0_cd) * max(1.0, float(getattr(shaping, "focus_tint", 1.0)))
+    peak = getattr(dist, "peak_cd", None)
+    if peak is None:
+        return np.inf
+    return scale * float(peak)
+
+
+def influence_bounds(models: list[LuminaireModel]) -> InfluenceBounds:
+    """The per-luminaire numbers of the influence bound.
+
+    Parameters
+    ----------
+    models : list of LuminaireModel
+
+    Returns
+    -------
+    InfluenceBounds
+    """
+    J = len(models)
+    centre = np.zeros((J, 3))
+    radius = np.zeros(J)
+    peak = np.zeros(J)
+    cap = np.full(J, np.inf)
+    plane = np.zeros((J, 3))
+    planar = np.zeros(J, dtype=bool)
+    two = np.zeros(J, dtype=bool)
+    for j, m in enumerate(models):  # per luminaire, O(J)
+        lum = m.luminaire
+        tri = lum.triangles_m
+        if m.flux_lm == 0:
+            centre[j] = lum.position_m
+            cap[j] = 0.0
+            continue
+        if m.name == "area":
+            pts = tri.reshape(-1, 3)
+            centre[j] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            radius[j] = float(np.linalg.norm(pts - centre[j], axis=1).max())
+            A = lum.emitting_area_m2
+            L = m.flux_lm / (np.pi * A)
+            cap[j] = np.pi * L
+            nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+            n0 = nrm[0]
+            flat = (np.all(nrm @ n0 > 1.0 - 1e-9)
+                    and np.abs((pts - centre[j]) @ n0).max() <= 1e-9 * max(radius[j], 1e-12))
+            two[j] = lum.two_sided
+            if flat:
+                planar[j] = True
+                plane[j] = n0
+                peak[j] = L * A / (2.0 if lum.two_sided else 1.0)
+            else:
+                peak[j] = L * A
+        else:
+            centre[j] = lum.position_m
+            r = lum.radius_m
+            if len(tri):
+                r = max(r, float(np.linalg.norm(tri.reshape(-1, 3) - lum.position_m, axis=1).max()))
+            radius[j] = r
+            peak[j] = _intensity_max_cd(m)
+    return InfluenceBounds(centre, radius, peak, cap, plane, planar, two)
+
+
+@dataclass
+class CullReport:
+    """What light culling skipped at a set of receivers.
+
+    Attributes
+    ----------
+    tolerance : float
+        The stated relative bound: at every receiver the skipped part is <= tolerance x the
+        computed direct illuminance (both summed over luminaires).
+    skipped_bound_lux : ndarray (P, J)
+        Influence bound of each skipped (receiver, luminaire) pair, lx (0 for evaluated pairs and
+        for skipped pairs that provably contribute nothing): the computed value is low by at
+        most the row sum.
+    n_culled : ndarray (P,), int
+        Luminaires skipped at each receiver (with a bound 0 or not).
+    n_culled_positive : ndarray (P,), int
+        Of those, the ones with a positive bound (the receiver's direct light is then bounded,
+        not exact).
+    achieved_relative : float
+        max over receivers with E > 0 of skipped / E (<= tolerance; 0 when nothing was skipped).
+    pairs_evaluated, pairs_total : int
+    receivers_second_pass : int
+        Receivers whose first-pass skip exceeded ``tolerance x E`` and were re-opened.
+    """
+
+    tolerance: float
+    skipped_bound_lux: np.ndarray
+    n_culled: np.ndarray
+    n_culled_positive: np.ndarray
+    achieved_relative: float
+    pairs_evaluated: int
+    pairs_total: int
+    receivers_second_pass: int
+
+    @property
+    def luminaires_per_receiver(self) -> float:
+        """Mean number of luminaires evaluated per receiver."""
+        n = len(self.n_culled)
+        return self.pairs_evaluated / n if n else 0.0
+
+    def to_dict(self) -> dict:
+        """Scalars for results.json."""
+        return {"tolerance": self.tolerance, "achieved_relative": self.achieved_relative,
+                "luminaires_per_receiver": self.luminaires_per_receiver,
+                "pairs_evaluated": int(self.pairs_evaluated), "pairs_total": int(self.pairs_total),
+                "receivers_second_pass": int(self.receivers_second_pass),
+                "skipped_bound_max_lux": float(self.skipped_bound_lux.sum(axis=1).max())
+                if self.skipped_bound_lux.size else 0.0}
+
+    def mean_over(self, n_points: int) -> "CullReport":
+        """The report of receivers grouped ``n_points`` at a time (patch means of their points).
+
+        The mean of the points' bounds bounds the error of their mean; counts are per point.
+        """
+        k = max(int(n_points), 1)
+        sk = self.skipped_bound_lux.reshape(-1, k, self.skipped_bound_lux.shape[1]).mean(axis=1)
+        return CullReport(self.tolerance, sk, self.n_culled, self.n_culled_positive, self.achieved_relative,
+                          self.pairs_evaluated, self.pairs_total, self.receivers_second_pass)
+
+
+def _sorted_bounds(ib: InfluenceBounds, pts: np.ndarray, nrm: np.ndarray, s: int, e: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of receivers ``s:e`` (rows, J) and the luminaire order that sorts each row ascending."""
+    b = ib.bounds(pts[s:e], nrm[s:e])
+    order = np.argsort(b, axis=1, kind="stable")
+    return b, order
+
+
+def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel],
+                  evaluate: Callable[[int, np.ndarray], DirectResult], tolerance: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, CullReport]:
+    """Direct illuminance per luminaire, evaluating only the pairs that matter (module docstring).
+
+    Parameters
+    ----------
+    points_m, normals : ndarray (P, 3)
+        Receivers, world metres, unit normals.
+    models : list of LuminaireModel
+    evaluate : callable(j, receiver_index) -> DirectResult
+        Luminaire j's direct light at the receivers ``receiver_index`` (the caller's own exact /
+        bounded evaluation with shadow rays: contour integrals, adaptive penumbrae, the
+        photometric near field); called once or twice per luminaire, each call vectorised.
+    tolerance : float
+        Stated relative bound (> 0): the skipped part is <= tolerance x the computed value.
+
+    Returns
+    -------
+    E, near, stderr, exact, bound : ndarray (P, J)
+        As :func:`luxsim.transport.direct.direct_illuminance` returns them; skipped pairs have
+        E = 0, near False, stderr 0, exact True (nothing sampled) and quadrature bound 0 (their
+        whole value is bounded by ``report.skipped_bound_lux`` instead).
+    report : CullReport
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    P, J = len(pts), len(models)
+    E = np.zeros((P, J))
+    near = np.zeros((P, J), dtype=bool)
+    err = np.zeros((P, J))
+    exact = np.ones((P, J), dtype=bool)
+    qbound = np.zeros((P, J))
+    ib = influence_bounds(models)
+    tol = float(tolerance)
+    rows = max(1, _PAIRS_PER_CHUNK // max(J, 1))
+    keep = np.zeros((P, J), dtype=bool)
+    skipped = np.zeros((P, J))
+
+    def run(I: np.ndarray, Jj: np.ndarray) -> int:
+        order = np.argsort(Jj, kind="stable")
+        I, Jj = I[order], Jj[order]
+        cuts = np.searchsorted(Jj, np.arange(J + 1))
+        for j in range(J):  # grouped by luminaire: each call vectorised over its receivers
+            idx = np.sort(I[cuts[j]:cuts[j + 1]])
+            if len(idx) and models[j].flux_lm != 0:
+                res = evaluate(j, idx)
+                E[idx, j], near[idx, j], err[idx, j], exact[idx, j] = (res.E_lux, res.near_field,
+                                                                      res.stderr_lux, res.exact)
+                qbound[idx, j] = res.absolute_bound()
+        return len(I)
+
+    # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept bounds' sum
+    for s in range(0, P, rows):  # receiver chunks, each vectorised
+        e = min(s + rows, P)
+        b, order = _sorted_bounds(ib, pts, nrm, s, e)
+        bs = np.take_along_axis(b, order, axis=1)
+        cs = np.cumsum(bs, axis=1)
+        skip = (cs <= (tol / PASS1_SAFETY) * (cs[:, -1:] - cs)) & np.isfinite(cs)
+        skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
+        k_sorted = ~skip
+        kp = np.zeros_like(k_sorted)
+        np.put_along_axis(kp, order, k_sorted, axis=1)
+        keep[s:e] = kp
+        skipped[s:e] = np.where(kp, 0.0, b)
+    dark = np.array([m.flux_lm == 0 for m in models], dtype=bool)
+    keep[:, dark] = False
+    skipped[:, dark] = 0.0
+    I, Jj = np.nonzero(keep)
+    evaluated = run(I, Jj)
+    # pass 2: receivers whose skipped sum exceeds tol x E re-open their largest skipped bounds
+    Esum = E.sum(axis=1)
+    S = skipped.sum(axis=1)
+    fail = np.flatnonzero(S > tol * Esum)
+    if len(fail):
+        sk = skipped[fail]
+        order = np.argsort(sk, axis=1, kind="stable")
+        cs = np.cumsum(np.take_along_axis(sk, order, axis=1), axis=1)
+        still = cs <= tol * Esum[fail, None]  # smallest ones that may stay skipped (a prefix)
+        reopen_sorted = ~still & (np.take_along_axis(sk, order, axis=1) > 0)
+        reopen = np.zeros_like(reopen_sorted)
+        np.put_along_axis(reopen, order, reopen_sorted, axis=1)
+        a, j2 = np.nonzero(reopen)
+        evaluated += run(fail[a], j2)
+        keep[fail[a], j2] = True
+        skipped[fail[a], j2] = 0.0
+        Esum = E.sum(axis=1)
+    S = skipped.sum(axis=1)
+    pos = Esum > 0
+    achieved = float((S[pos] / Esum[pos]).max()) if pos.any() else 0.0
+    culled = ~keep
+    report = CullReport(tol, skipped, culled.sum(axis=1), (culled & (skipped > 0)).sum(axis=1), achieved,
+                        evaluated, P * J, len(fail))
+    return E, near, err, exact, qbound, report
+
+
+def culling_summary(patches: CullReport | None, sensors: CullReport | None) -> dict | None:
+    """What culling did in one prepare, for results.json (None when nothing was culled)."""
+    if patches is None and sensors is None:
+        return None
+    return {"tolerance": (patches or sensors).tolerance,
+            "luminaires_per_patch": patches.luminaires_per_receiver if patches else None,
+            "luminaires_per_sensor": sensors.luminaires_per_receiver if sensors else None,
+            "patches": patches.to_dict() if patches else None,
+            "sensors": sensors.to_dict() if sensors else None}
