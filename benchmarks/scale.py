@@ -78,8 +78,12 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     return out
 
 
-def worker(stage: str, quality: str, seed: int) -> dict:
-    """One solve in this process; returns the measurements as a dict."""
+def worker(stage: str, quality: str, seed: int, light_cull: float | None = None, save: str | None = None) -> dict:
+    """One solve in this process; returns the measurements as a dict.
+
+    ``light_cull`` overrides the preset's (None: keep it); ``save`` writes the first grid's
+    illuminance, direct part, ci95 and culling part of ci95 to that ``.npz`` (for --compare-cull).
+    """
     import luxsim
 
     marks: list[tuple[str, float, float]] = []
@@ -88,7 +92,7 @@ def worker(stage: str, quality: str, seed: int) -> dict:
         marks.append((name, time.process_time(), _rss_mib()))
 
     t0, c0 = time.perf_counter(), time.process_time()
-    r = luxsim.solve(stage, quality=quality, seed=seed, mesh_error=False, progress=progress)
+    r = luxsim.solve(stage, quality=quality, seed=seed, mesh_error=False, progress=progress, light_cull=light_cull)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
     peak = _rss_mib()
@@ -101,6 +105,10 @@ def worker(stage: str, quality: str, seed: int) -> dict:
     for (name, _, _), (_, _, rss_next) in zip(marks, marks[1:] + [("end", 0.0, peak)]):
         rss_by_stage[name] = rss_next
     p = r.patches
+    if save:
+        g = r.grids[0]
+        np.savez(save, E=g.illuminance_lux, Ed=g.direct_lux, ci95=g.ci95_lux,
+                 cull=np.asarray(g.extra.get("ci95_culling_lux", np.zeros(len(g.ci95_lux)))))
     out = {"wall_s": wall, "cpu_s": cpu, "cpu_by_stage_s": cpu_by_stage, "timings_s": r.timings_s, "patches": p["count"], "nnz": p.get("form_factor_nnz"),
            "rays_per_patch": p.get("rays_per_patch"), "peak_rss_MiB": peak, "rss_by_stage_MiB": rss_by_stage,
            "luminaires": len(r.luminaires), "sensors": int(sum(len(g.illuminance_lux) for g in r.grids)),
@@ -130,9 +138,13 @@ def fit_exponent(x, y) -> float:
     return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
 
 
-def run_one(stage: Path, quality: str, seed: int) -> dict:
+def run_one(stage: Path, quality: str, seed: int, light_cull: float | None = None, save: Path | None = None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(stage), "--quality", quality,
            "--seed", str(seed)]
+    if light_cull is not None:
+        cmd += ["--light-cull", repr(float(light_cull))]
+    if save is not None:
+        cmd += ["--save", str(save)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
@@ -180,11 +192,20 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=str(HERE / "out_scale"))
     ap.add_argument("--tag", default="", help="suffix of the output files (e.g. before/after)")
+    ap.add_argument("--light-cull", type=float, default=None,
+                    help="override the preset's light_cull (0: every luminaire at every receiver)")
+    ap.add_argument("--compare-cull", action="store_true",
+                    help="per n: solve with light_cull = 0 and with the preset's (or --light-cull) in the same "
+                         "run, print the direct stage's time ratio, luminaires per receiver and the largest "
+                         "work-plane difference relative to the culled run's ci95")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--save", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(args.worker, args.quality, args.seed)))
+        print(json.dumps(worker(args.worker, args.quality, args.seed, args.light_cull, args.save)))
         return 0
+    if args.compare_cull:
+        return compare_cull(args)
 
     from openplan import build_openplan, counts
 
@@ -232,6 +253,49 @@ def main(argv=None) -> int:
     (out / f"scale_{args.quality}{tag}.json").write_text(json.dumps({"rows": rows, "exponents": exps}, indent=1))
     plot(ok, args.quality, out / f"scale_{args.quality}{tag}.png")
     print(f"wrote {out / f'scale_{args.quality}{tag}.json'} and .png")
+    return 0
+
+
+def compare_cull(args) -> int:
+    """``--compare-cull``: unculled and culled solves of each n, one after the other in this run."""
+    from openplan import build_openplan, counts
+    from luxsim.quality import get_quality
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tol = args.light_cull if args.light_cull is not None else get_quality(args.quality).light_cull
+    rows = []
+    print(f"open-plan office, quality {args.quality}: light_cull 0 vs {tol:g}, seed {args.seed}")
+    print(f"{'n':>3} {'lum':>4} {'patches':>8} {'dir s off':>9} {'dir s on':>8} {'ratio':>6} {'dirCPU off':>10} "
+          f"{'dirCPU on':>9} {'ratio':>6} {'wall off':>8} {'wall on':>7} {'lum/patch':>9} {'lum/sensor':>10} "
+          f"{'max|dE|/ci95':>12} {'max|dE|/E':>9} {'max cull/E':>10} {'max ci95/E':>10}")
+    for n in [int(v) for v in args.n.split(",")]:
+        stage = out / f"openplan_{n}.usda"
+        if not stage.exists():
+            build_openplan(n, stage)
+        f_off, f_on = out / f"cull_off_{n}.npz", out / f"cull_on_{n}.npz"
+        off = run_one(stage, args.quality, args.seed, 0.0, f_off)
+        on = run_one(stage, args.quality, args.seed, tol, f_on)
+        if "error" in off or "error" in on:
+            print(f"{n:>3} error: {off.get('error') or on.get('error')}")
+            continue
+        a, b = np.load(f_off), np.load(f_on)
+        dE = np.abs(a["E"] - b["E"])
+        c = on.get("culling") or {}
+        row = {"n": n, "tolerance": tol, "off": off, "on": on, **counts(n),
+               "max_dE_over_ci95": float(np.max(dE / b["ci95"])), "max_dE_over_E": float(np.max(dE / b["E"])),
+               "max_cull_over_E": float(np.max(b["cull"] / b["E"])), "max_ci95_over_E": float(np.max(b["ci95"] / b["E"])),
+               "max_dE_over_cull": float(np.max(dE / np.maximum(b["cull"], 1e-300)))}
+        rows.append(row)
+        t0, t1 = off["timings_s"]["direct"], on["timings_s"]["direct"]
+        c0, c1 = off["cpu_by_stage_s"].get("direct", 0.0), on["cpu_by_stage_s"].get("direct", 0.0)
+        print(f"{n:>3} {on['luminaires']:>4} {on['patches']:>8} {t0:>9.1f} {t1:>8.1f} {t0 / max(t1, 1e-9):>6.2f} "
+              f"{c0:>10.1f} {c1:>9.1f} {c0 / max(c1, 1e-9):>6.2f} {off['wall_s']:>8.1f} {on['wall_s']:>7.1f} "
+              f"{c.get('luminaires_per_patch', 0):>9.1f} {c.get('luminaires_per_sensor', 0):>10.1f} "
+              f"{row['max_dE_over_ci95']:>12.3f} {row['max_dE_over_E']:>9.2e} {row['max_cull_over_E']:>10.2e} "
+              f"{row['max_ci95_over_E']:>10.2e}", flush=True)
+    (out / f"cull_{args.quality}.json").write_text(json.dumps(rows, indent=1))
+    print(f"wrote {out / f'cull_{args.quality}.json'}")
     return 0
 
 

@@ -39,6 +39,9 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rays-per-patch", type=int, default=None, help="form-factor rays per patch")
     p.add_argument("--gather-rays", type=int, default=None, help="final-gather rays per sensor")
     p.add_argument("--tolerance", type=float, default=None, help="solver residual tolerance")
+    p.add_argument("--light-cull", type=float, default=None, dest="light_cull",
+                   help="many-light culling: skip the luminaires whose influence bounds sum to at most this "
+                        "fraction of a receiver's direct light (a bound in ci95); 0 = every luminaire everywhere")
     p.add_argument("--form-factors", default=None, dest="form_factor_method",
                    help="monte-carlo (default) | hemicube | analytic")
     p.add_argument("--target-error", type=_relative, default=None, dest="target_error",
@@ -77,6 +80,7 @@ def solve_options(args) -> dict:
     return dict(quality=args.quality, seed=args.seed, bands=args.bands, solver=args.solver,
                 patch_edge_m=args.patch_edge_m, rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
                 tolerance=args.tolerance, form_factor_method=args.form_factor_method, mesh_error=args.mesh_error,
+                light_cull=args.light_cull,
                 target_error=args.target_error, max_time_s=args.max_time_s, target_on=args.target_on,
                 max_memory_bytes=_memory(args.max_memory))
 

@@ -4,6 +4,7 @@ Every sensor's ``ci95_lux`` is
 
     ci95 = 1.96 * sqrt(sigma_gather^2 + sigma_FF^2 + sigma_shadow^2)
            + mesh bound + band bound + direct quadrature bound + reflected quadrature bound
+           + light-culling bound
 
 * **sampled** parts (Monte Carlo standard errors, combined in quadrature):
 
@@ -30,7 +31,10 @@ Every sensor's ``ci95_lux`` is
   bound is within the tolerance, 1e-3 at sensors, else the opening integrated piecewise until
   it is), at the sensors (``ci95_direct_bound_lux``) and, carried through the
   inter-reflection by one more solve with the patches' bounds (tolerance 1e-2) as its source,
-  in the reflected light (``ci95_reflected_bound_lux``).
+  in the reflected light (``ci95_reflected_bound_lux``); light culling
+  (:mod:`luxsim.transport.light_culling`, the ``light_cull`` knob): the influence bounds of the
+  luminaires skipped at the sensor plus the patches' skipped bounds carried through the
+  inter-reflection by one more solve (``ci95_culling_lux``; 0 with ``light_cull = 0``).
 
 * **not included** (known, reported elsewhere, or the subject of open work): the solver
   residual (reported as ``solver.error_bound``, at most the preset's tolerance, far below the
@@ -59,8 +63,10 @@ CI95_CONTENTS = (
     "on a mesh of twice the patch edge, order 1) + the band-averaging bound (spectral proxy error x "
     "inter-reflected) + the bound of the photometric openings' quadrature (far-field rule or opening "
     "integrated piecewise; at the sensors: ci95_direct_bound_lux, through the inter-reflection: "
-    "ci95_reflected_bound_lux); direct light from area emitters and point sources is exact where its "
-    "visibility was decided (per sensor: direct_exact); NOT included: the solver residual "
+    "ci95_reflected_bound_lux) + the light-culling bound (influence bounds of the luminaires skipped at "
+    "the sensor + the patches' skipped bounds through the inter-reflection: ci95_culling_lux); direct "
+    "light from area emitters and point sources is exact where its visibility was decided and no "
+    "luminaire of positive bound was culled (per sensor: direct_exact); NOT included: the solver residual "
     "(see solver.error_bound) and the shadow resolution of a split photometric opening. Defined in "
     "luxsim/error_budget.py")
 

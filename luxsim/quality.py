@@ -91,15 +91,15 @@ PRESETS: dict[str, Quality] = {
     "draft": Quality(
         name="draft", patch_edge_m=0.5, min_divisions=6, rays_per_patch=64, gather_rays=256,
         emitter_subdivision=3, shadow_samples=4, direct_points_per_patch=1, tolerance=1e-4,
-        band_tolerance=0.02, sensor_shadow_rays=64, light_cull=5e-3),
+        band_tolerance=0.02, sensor_shadow_rays=64, light_cull=2e-2),
     "standard": Quality(
         name="standard", patch_edge_m=0.25, min_divisions=10, rays_per_patch=256, gather_rays=1024,
         emitter_subdivision=4, shadow_samples=8, direct_points_per_patch=4, tolerance=1e-6,
-        band_tolerance=0.005, adaptive_levels=1, sensor_shadow_rays=2048, light_cull=2e-3),
+        band_tolerance=0.005, adaptive_levels=1, sensor_shadow_rays=2048, light_cull=5e-3),
     "high": Quality(
         name="high", patch_edge_m=0.15, min_divisions=16, rays_per_patch=1024, gather_rays=4096,
         emitter_subdivision=6, shadow_samples=16, direct_points_per_patch=9, tolerance=1e-7,
-        band_tolerance=0.002, adaptive_levels=2, sensor_shadow_rays=4096, light_cull=1e-3),
+        band_tolerance=0.002, adaptive_levels=2, sensor_shadow_rays=4096, light_cull=2e-3),
     "reference": Quality(
         name="reference", patch_edge_m=0.1, min_divisions=24, rays_per_patch=2048, gather_rays=16384,
         emitter_subdivision=8, shadow_samples=32, direct_points_per_patch=9, tolerance=1e-9,

@@ -22,8 +22,10 @@ a few numbers per luminaire -- vectorised over receivers, no shadow rays, no con
 **Selection** (two passes, both vectorised; the evaluation is grouped by luminaire):
 
 1. Per receiver, the luminaires are sorted by ``b``; the smallest ones are skipped as long as
-   their bound sum ``S`` stays <= ``tol / PASS1_SAFETY`` x the bound sum of the kept ones.  The
-   kept pairs are evaluated (shadow rays only for them): illuminance ``E``.
+   their bound sum ``S`` stays <= ``tol / PASS1_SAFETY`` x the kept ones' estimated unoccluded
+   value (the centre-point rule for planar emitters, the bound for the others:
+   :meth:`InfluenceBounds.bounds_and_estimates`).  The kept pairs are evaluated (shadow rays
+   only for them): illuminance ``E``.
 2. Receivers where ``S > tol E`` (the bounds over-estimate the kept ones' share, or the kept
    luminaires are hidden) skip only as many as keep ``S <= tol E`` with the ``E`` of pass 1
    (``E = 0``: none), and the newly kept pairs are evaluated.  ``E`` only grows, so afterwards
@@ -56,9 +58,10 @@ from ..luminaires.base import DirectResult
 
 __all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary"]
 
-#: Pass 1 skips while the skipped bound sum is <= tol / PASS1_SAFETY of the kept bound sum (the
-#: bounds over-estimate the near luminaires by ~2-3x, so most receivers then pass the test S <= tol E).
-PASS1_SAFETY = 4.0
+#: Pass 1 skips while the skipped bound sum is <= tol / PASS1_SAFETY of the kept pairs' estimated
+#: unoccluded value (a margin for occlusion and the estimate's error; receivers that then miss
+#: S <= tol E are re-opened by pass 2).
+PASS1_SAFETY = 1.5
 
 _PAIRS_PER_CHUNK = 2_000_000  # receiver x luminaire bounds held at once
 
@@ -106,6 +109,27 @@ class InfluenceBounds:
         b = self.peak_lux_m2[None] * k_r * geo / g ** 2
         b = np.where(far, np.minimum(b, self.cap_lux[None]), self.cap_lux[None])
         return np.where(k_r > 0, b, np.where(far, 0.0, b))
+
+    def bounds_and_estimates(self, points_m: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds (P, J) and a cheap estimate of each pair's unoccluded value, lx.
+
+        The estimate is the centre-point rule ``L A_1 cos_e cos_r / d^2`` for planar area
+        emitters (exact in the far field) and the bound itself for every other luminaire
+        (``I_max cos / d^2`` is already an estimate from above) and inside the bounding sphere.
+        It only guides the first pass (:func:`culled_direct`); the stated bound never rests on it.
+        """
+        b = self.bounds(points_m, normals)
+        x = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 3)
+        nr = np.asarray(normals, dtype=np.float64).reshape(-1, 1, 3)
+        v = self.centre_m[None] - x
+        d2 = np.einsum("pjc,pjc->pj", v, v)
+        h = -np.einsum("pjc,jc->pj", v, self.plane_normal)
+        h = np.where(self.two_sided[None], np.abs(h), np.maximum(h, 0.0))
+        cos_r = np.maximum(np.einsum("pjc,pjc->pj", v, nr), 0.0)  # times d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            est = self.peak_lux_m2[None] * h * cos_r / (d2 * d2)
+        use = self.planar[None] & (d2 > self.radius_m[None] ** 2)
+        return b, np.where(use, np.minimum(est, b), b)
 
 
 def _intensity_max_cd(model: LuminaireModel) -> float:
@@ -246,14 +270,6 @@ class CullReport:
                           self.pairs_evaluated, self.pairs_total, self.receivers_second_pass)
 
 
-def _sorted_bounds(ib: InfluenceBounds, pts: np.ndarray, nrm: np.ndarray, s: int, e: int
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of receivers ``s:e`` (rows, J) and the luminaire order that sorts each row ascending."""
-    b = ib.bounds(pts[s:e], nrm[s:e])
-    order = np.argsort(b, axis=1, kind="stable")
-    return b, order
-
-
 def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel],
                   evaluate: Callable[[int, np.ndarray], DirectResult], tolerance: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, CullReport]:
@@ -309,10 +325,12 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept bounds' sum
     for s in range(0, P, rows):  # receiver chunks, each vectorised
         e = min(s + rows, P)
-        b, order = _sorted_bounds(ib, pts, nrm, s, e)
+        b, est = ib.bounds_and_estimates(pts[s:e], nrm[s:e])
+        order = np.argsort(b, axis=1, kind="stable")
         bs = np.take_along_axis(b, order, axis=1)
         cs = np.cumsum(bs, axis=1)
-        skip = (cs <= (tol / PASS1_SAFETY) * (cs[:, -1:] - cs)) & np.isfinite(cs)
+        ce = np.cumsum(np.take_along_axis(est, order, axis=1), axis=1)
+        skip = (cs <= (tol / PASS1_SAFETY) * (ce[:, -1:] - ce)) & np.isfinite(cs)
         skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
         k_sorted = ~skip
         kp = np.zeros_like(k_sorted)
