@@ -322,7 +322,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
                 qbound[idx, j] = res.absolute_bound()
         return len(I)
 
-    # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept bounds' sum
+    # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept pairs' estimates
     for s in range(0, P, rows):  # receiver chunks, each vectorised
         e = min(s + rows, P)
         b, est = ib.bounds_and_estimates(pts[s:e], nrm[s:e])
@@ -330,7 +330,8 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         bs = np.take_along_axis(b, order, axis=1)
         cs = np.cumsum(bs, axis=1)
         ce = np.cumsum(np.take_along_axis(est, order, axis=1), axis=1)
-        skip = (cs <= (tol / PASS1_SAFETY) * (ce[:, -1:] - ce)) & np.isfinite(cs)
+        with np.errstate(invalid="ignore"):  # inf - inf (a never-culled luminaire): nan, not skipped
+            skip = (cs <= (tol / PASS1_SAFETY) * (ce[:, -1:] - ce)) & np.isfinite(cs)
         skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
         k_sorted = ~skip
         kp = np.zeros_like(k_sorted)
