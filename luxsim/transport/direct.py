@@ -17,6 +17,11 @@ and its model computes its own contribution (vectorised over the points):
   ``far_field_tolerance`` the web is integrated over the luminous opening (split into pieces
   until the bound is within it), and the bound that remains is returned (``return_bound``).
 
+With ``light_cull > 0`` and more than one luminaire, each receiver evaluates only the luminaires
+that matter (:mod:`luxsim.transport.light_culling`: influence bounds, grouped by luminaire,
+shadow rays only for the kept pairs); the skipped ones' bounds are returned
+(``return_culling``) and go into ci95.  The kept pairs are evaluated exactly as above.
+
 Illuminance in lux for a luminaire whose flux is in lumens.
 """
 
