@@ -5,6 +5,7 @@ Every sensor's ``ci95_lux`` is
     ci95 = 1.96 * sqrt(sigma_gather^2 + sigma_FF^2 + sigma_shadow^2)
            + mesh bound + band bound + direct quadrature bound + reflected quadrature bound
            + texture-lookup estimate (``--texture-lookup patch`` only)
+           + light-culling bound
 
 * **sampled** parts (Monte Carlo standard errors, combined in quadrature):
 
@@ -35,7 +36,11 @@ Every sensor's ``ci95_lux`` is
   (:mod:`luxsim.patch_textures`), each patch's estimated lookup error (its lattice mean against
   the half lattice's) carried through the inter-reflection by one more solve
   (:meth:`luxsim.prepared.PreparedScene.evaluate`, ``ci95_texture_lux``; an estimate, as the
-  mesh error is).
+  mesh error is);
+  light culling
+  (:mod:`luxsim.transport.light_culling`, the ``light_cull`` knob): the influence bounds of the
+  luminaires skipped at the sensor plus the patches' skipped bounds carried through the
+  inter-reflection by one more solve (``ci95_culling_lux``; 0 with ``light_cull = 0``).
 
 * **hierarchical solver** (``solver="hierarchical"``, :mod:`luxsim.hierarchy`): the form factors
   are links between clusters, so there are no half-ray estimates and no ``sigma_FF``; instead the
@@ -73,8 +78,10 @@ CI95_CONTENTS = (
     "inter-reflected) + the bound of the photometric openings' quadrature (far-field rule or opening "
     "integrated piecewise; at the sensors: ci95_direct_bound_lux, through the inter-reflection: "
     "ci95_reflected_bound_lux) + with --texture-lookup patch, the estimated per-patch texture-lookup "
-    "error through the inter-reflection (ci95_texture_lux); direct light from area emitters and point sources is exact where its "
-    "visibility was decided (per sensor: direct_exact); NOT included: the solver residual "
+    "error through the inter-reflection (ci95_texture_lux) + the light-culling bound (influence bounds of the luminaires skipped at "
+    "the sensor + the patches' skipped bounds through the inter-reflection: ci95_culling_lux); direct "
+    "light from area emitters and point sources is exact where its visibility was decided and no "
+    "luminaire of positive bound was culled (per sensor: direct_exact); NOT included: the solver residual "
     "(see solver.error_bound) and the shadow resolution of a split photometric opening. Defined in "
     "luxsim/error_budget.py")
 
