@@ -224,3 +224,38 @@ def test_solve_reports_culling_bound_in_ci95_and_it_covers_the_difference(monkey
     assert np.all(g_full.extra["direct_exact"]) and not np.any(g_full.extra["direct_culled_luminaires"])
     E0f, E0c = full.internals["direct_lux"].sum(axis=1), cut.internals["direct_lux"].sum(axis=1)
     assert np.all(E0f - E0c <= 1e-2 * E0c * (1 + 1e-9) + 1e-9)
+
+
+def test_clusters_are_culled_within_the_bound():
+    """A 40 m x 4 m floor of 5 120 triangles (0.25 m quads, clustered into patches of the 1 m
+    patch edge, docs/clustering.md) under 20 point sources 2.5 m up (no occluders: their direct
+    light is exact and uses no random numbers, so both runs see the same points): every patch's
+    culled direct light is low by at least 0 and at most light_cull of itself."""
+    import luxsim
+    from luxsim.scene import Surfaces
+
+    kx, ky, s = 160, 16, 0.25
+    X, Y = np.meshgrid(np.arange(kx + 1) * s, np.arange(ky + 1) * s, indexing="ij")
+    V = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(kx), np.arange(ky), indexing="ij")
+    a = (i * (ky + 1) + j).ravel()
+    b, c, d = a + (ky + 1), a + (ky + 1) + 1, a + 1
+    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    floor = Surfaces(V, tri, np.zeros(len(tri), int), np.zeros(len(tri), int), ["/Floor"])
+    lums = [point_source((2.0 * k + 1.0, 2.0, 2.5), 3000.0, path=f"/P{k}") for k in range(20)]
+    # sensors facing down see only the floor: their light is the patches' reflected direct light, so
+    # the culling part of their ci95 is the clusters' skipped bounds through the gather
+    sc = scene(floor, lums, [grid([[x, 2.0, 0.75] for x in np.linspace(0.5, 39.5, 40)], [[0, 0, -1]] * 40)], rho=0.3)
+    kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0)
+    cut = luxsim.solve(sc, light_cull=1e-2, **kw)
+    full = luxsim.solve(sc, light_cull=0.0, **kw)
+    p = cut.internals["patches"]
+    assert p.is_cluster.sum() > 100 and cut.patches["light_culling"]["luminaires_per_patch"] < 0.8 * len(lums)
+    E0f, E0c = full.internals["direct_lux"].sum(axis=1), cut.internals["direct_lux"].sum(axis=1)
+    cl = p.is_cluster
+    assert np.all(E0f[cl] - E0c[cl] >= -1e-9 * E0f[cl])
+    assert np.all(E0f - E0c <= 1e-2 * E0c * (1 + 1e-9) + 1e-9)
+    assert np.max((E0f[cl] - E0c[cl]) / E0c[cl]) > 1e-4  # something was culled at the clusters
+    d = full.grids[0].illuminance_lux - cut.grids[0].illuminance_lux
+    bound = cut.grids[0].extra["ci95_culling_lux"]
+    assert np.all(bound > 0) and np.all(d <= bound * (1 + 1e-6) + 1e-9) and np.all(d >= -1e-7 * full.grids[0].illuminance_lux)
