@@ -14,7 +14,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 __all__ = ["FormFactorCorrection", "correct_form_factors", "enforce_reciprocity", "balance_symmetric",
            "RECIPROCITY_WARN", "CLOSURE_WARN"]
@@ -174,6 +173,67 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     return out, report
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a * b) by numpy's pairwise summation, not BLAS ``ddot``.
+
+    A threaded BLAS splits a dot product of more than ~10^4 entries across its threads and
+    waits for all of them: on a loaded machine one call then costs a scheduler time slice
+    (~8 ms measured on 2 shared cores for N = 14656, against ~10 us here), which made the
+    conjugate-gradient loop 2/3 of the form-factor stage (docs/scale.md).  The pairwise sum
+    also does not depend on the BLAS thread count.
+    """
+    return float(np.add.reduce(a * b))
+
+
+def _pcg(matvec, inv_diag: np.ndarray, b: np.ndarray, rtol: float, maxiter: int) -> np.ndarray:
+    """Jacobi-preconditioned conjugate gradients for a symmetric positive (semi-)definite system.
+
+    The iteration of ``scipy.sparse.linalg.cg`` (x0 = 0, stop when ||r|| < rtol ||b||, at most
+    ``maxiter`` steps), with its dot products by :func:`_dot` instead of BLAS.
+
+    Parameters
+    ----------
+    matvec : callable
+        v -> M v.
+    inv_diag : ndarray (n,)
+        The preconditioner: 1 / diag(M).
+    b : ndarray (n,)
+        Right-hand side.
+    rtol : float
+        Relative residual tolerance.
+    maxiter : int
+        Iterations at most.
+
+    Returns
+    -------
+    ndarray (n,)
+        The (possibly unconverged) solution.
+    """
+    x = np.zeros_like(b)
+    bnrm2 = np.sqrt(_dot(b, b))
+    if bnrm2 == 0:
+        return b.copy()
+    atol = rtol * bnrm2
+    r = b.copy()
+    rho_prev, p = 0.0, None
+    for it in range(maxiter):
+        if np.sqrt(_dot(r, r)) < atol:
+            break
+        z = inv_diag * r
+        rho = _dot(r, z)
+        if it > 0:
+            p *= rho / rho_prev
+            p += z
+        else:
+            p = z.copy()
+        q = matvec(p)
+        alpha = rho / _dot(p, q)
+        x += alpha * p
+        r -= alpha * q
+        rho_prev = rho
+    return x
+
+
 def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12, max_steps: int = 200,
                       warm_sweeps: int = 8) -> tuple[np.ndarray, int]:
     """Positive d with d_i (G d)_i = t_i for a symmetric non-negative G (symmetric matrix balancing).
@@ -185,7 +245,7 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
     by diag(1/d): (diag(G d / d) + G) delta = t / d - G d, whose matrix is
     diag(1/d) (diag(P 1) + P) diag(1/d) with P = diag(d) G diag(d) >= 0, positive
     semi-definite (a signless Laplacian), so it is solved by preconditioned conjugate
-    gradients (the symmetric case of Knight & Ruiz, IMA J. Numer. Anal. 33, 2013).  Steps are
+    gradients (:func:`_pcg`; the symmetric case of Knight & Ruiz, IMA J. Numer. Anal. 33, 2013).  Steps are
     shortened to keep d positive.  Rows that have no entries, or a target of 0, get d = 0, and so do
     rows all of whose partners got d = 0 (an open scene: a small patch whose rays hit a big one
     that never hit it back; its target cannot be met, and the fixed point would overflow).
@@ -240,9 +300,8 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
         if err < rtol:
             break
         dg = Gx / x
-        M = spla.LinearOperator(Gs.shape, matvec=lambda v, dg=dg: dg * v + Gs @ v, dtype=np.float64)
-        pre = spla.LinearOperator(Gs.shape, matvec=lambda v, p=1.0 / (dg + diag_G): p * v, dtype=np.float64)
-        delta, _ = spla.cg(M, t / x - Gx, rtol=min(0.1, max(err, 1e-14)), maxiter=200, M=pre)
+        delta = _pcg(lambda v, dg=dg: dg * v + Gs @ v, 1.0 / (dg + diag_G), t / x - Gx,
+                     rtol=min(0.1, max(err, 1e-14)), maxiter=200)
         neg = delta < 0
         alpha = min(1.0, 0.95 * float(np.min(x[neg] / -delta[neg]))) if neg.any() else 1.0
         x_new = x + alpha * delta
