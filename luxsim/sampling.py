@@ -63,7 +63,7 @@ def cosine_hemisphere(normals: np.ndarray, n_samples: int, rng: np.random.Genera
     x, y = r * np.cos(phi), r * np.sin(phi)
     z = np.sqrt(np.maximum(0.0, 1.0 - u[..., 0]))
     t, b = tangent_frames(n)
-    return x[..., None] * t[:, None] + y[..., None] * b[:, None] + z[..., None] * n[:, None]
+    return _combine3(x, t, y, b, z, n)
 
 
 def uniform_sphere(n_samples: int, rng: np.random.Generator) -> np.ndarray:
@@ -91,4 +91,20 @@ def points_on_triangles(corners: np.ndarray, n_samples: int, rng: np.random.Gene
     b0 = 1.0 - su
     b1 = u[..., 1] * su
     b2 = 1.0 - b0 - b1
-    return b0[..., None] * c[:, None, 0] + b1[..., None] * c[:, None, 1] + b2[..., None] * c[:, None, 2]
+    return _combine3(b0, c[:, 0], b1, c[:, 1], b2, c[:, 2])
+
+
+def _combine3(w0: np.ndarray, v0: np.ndarray, w1: np.ndarray, v1: np.ndarray, w2: np.ndarray,
+              v2: np.ndarray) -> np.ndarray:
+    """w0 v0 + w1 v1 + w2 v2 per item and sample, shape (T, S, 3), with one temporary.
+
+    ``w*`` are (T, S) weights, ``v*`` (T, 3) vectors; the same operations in the same order as
+    ``w0[..., None] * v0[:, None] + w1[..., None] * v1[:, None] + w2[..., None] * v2[:, None]``
+    (bit-identical), without its four other (T, S, 3) temporaries.
+    """
+    out = np.multiply(w0[..., None], v0[:, None])
+    tmp = np.multiply(w1[..., None], v1[:, None])
+    out += tmp
+    np.multiply(w2[..., None], v2[:, None], out=tmp)
+    out += tmp
+    return out
