@@ -96,9 +96,12 @@ def _symmetric_estimate(F: sp.csr_matrix, A: np.ndarray, weighting: str) -> sp.c
     resolve the pair far better.  ``"mean"``: G = (A F + (A F)^T) / 2.
     """
     if weighting == "variance":
-        H = (F + F.T).tocoo()
-        r, c = H.row, H.col
-        return sp.csr_matrix((H.data * (A[r] * A[c] / np.maximum(A[r] + A[c], 1e-300)), (r, c)), shape=F.shape)
+        H = (F + F.T).tocsr()
+        H.sum_duplicates()  # canonical (sorted, unique): the order the COO round trip gave
+        r = np.repeat(np.arange(H.shape[0]), np.diff(H.indptr))
+        c = H.indices
+        H.data = H.data * (A[r] * A[c] / np.maximum(A[r] + A[c], 1e-300))
+        return H
     if weighting == "mean":
         G = sp.diags(A) @ F
         return ((G + G.T) * 0.5).tocsr()
