@@ -238,8 +238,9 @@ def _facing(patches: Patches, i: np.ndarray, j: np.ndarray, eps_m: float) -> np.
     (necessary for F_ij > 0), for paired rows."""
     C = patches.corners_m
     n = patches.normals
-    a = (np.einsum("kx,kcx->kc", n[i], C[j] - C[i][:, :1]) > eps_m).any(axis=1)
-    b = (np.einsum("kx,kcx->kc", n[j], C[i] - C[j][:, :1]) > eps_m).any(axis=1)
+    Ci, Cj = C[i], C[j]  # gathered once each (K, 3, 3)
+    a = (np.einsum("kx,kcx->kc", n[i], Cj - Ci[:, :1]) > eps_m).any(axis=1)
+    b = (np.einsum("kx,kcx->kc", n[j], Ci - Cj[:, :1]) > eps_m).any(axis=1)
     return a & b
 
 
