@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -295,7 +296,8 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
                          near_field: bool = True, near_field_rings: int | None = None,
                          hemicube_origins: str = "centroid", analytic_points: int = 16,
                          analytic_visibility: bool = True,
-                         near_field_values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                         near_field_values: (tuple[np.ndarray, np.ndarray, np.ndarray]
+                                             | Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]] | None) = None
                          ) -> FormFactors:
     """Form factors by the named method, near field replaced, reciprocity and closure enforced.
 
@@ -338,7 +340,8 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     near_field_values : (rows, cols, F), optional
         Precomputed ``ff_analytic.near_field_form_factors(patches, rings, caster=caster)``, to
         share one near field between several estimates of the same patches (e.g. two
-        half-ray Monte Carlo estimates).
+        half-ray Monte Carlo estimates); or a callable returning them, called only when they
+        are needed (after the rays: e.g. the ``result`` of a future computing them meanwhile).
 
     Returns
     -------
@@ -374,8 +377,8 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     n_nf = 0
     if near_field and method != "analytic":
         rings = near_field_rings if near_field_rings is not None else (2 if method == "hemicube" else 1)
-        raw, n_nf = apply_near_field(raw, patches, rings, caster=caster, rng=rng,
-                                     values=near_field_values)
+        nfv = near_field_values() if callable(near_field_values) else near_field_values
+        raw, n_nf = apply_near_field(raw, patches, rings, caster=caster, rng=rng, values=nfv)
         raw_rows = np.asarray(raw.sum(axis=1)).ravel()
     if closed is None:
         closed = escape < 1e-4
@@ -414,6 +417,11 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
     (:func:`luxsim.error_budget.pooled_half_sigma`).  Hemicube / analytic: one estimate from
     ``rng_a``, no halves.
 
+    With a multi-threaded caster the near field and the two halves run side by side in two
+    threads (numpy, scipy.sparse and Embree release the GIL in their big loops); each uses only
+    its own random stream and writes only its own arrays, so the result is bit-identical to the
+    sequential order (``LUXSIM_THREADS=1``).
+
     Parameters
     ----------
     patches : Patches
@@ -444,11 +452,20 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
         return ff, ()
     na = max(1, rays_per_patch // 2)
     nb = max(1, rays_per_patch - na)
-    nfv = near_field_form_factors(patches, 1, caster=caster, rng=rng_near)
-    fa = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a, closed=closed,
-                              near_field_values=nfv)
-    fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
-                              near_field_values=nfv)
+    if getattr(caster, "threads", 1) > 1:  # the near field and the two halves side by side
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="luxsim-ff") as ex:
+            nf = ex.submit(near_field_form_factors, patches, 1, caster=caster, rng=rng_near)
+            job_a = ex.submit(compute_form_factors, patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a,
+                              closed=closed, near_field_values=nf.result)
+            fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
+                                      near_field_values=nf.result)
+            fa = job_a.result()
+    else:
+        nfv = near_field_form_factors(patches, 1, caster=caster, rng=rng_near)
+        fa = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a, closed=closed,
+                                  near_field_values=nfv)
+        fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
+                                  near_field_values=nfv)
     wa = na / (na + nb)
     F = (wa * fa.matrix + (1 - wa) * fb.matrix).tocsr()
     raw = wa * fa.raw_row_sums + (1 - wa) * fb.raw_row_sums
