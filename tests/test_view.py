@@ -158,3 +158,25 @@ def test_render_cli_writes_exr_and_png(floor_room, tmp_path, capsys):
     assert out.is_file() and out.with_suffix(".png").is_file()
     assert main(["render", str(path), "--camera", "/World/Lamp", "-o", str(out), "--quiet"]) == 2
     assert "/World/Lamp" in capsys.readouterr().err
+
+
+def test_office_view_pixels_above_the_desk_sensors_report_their_illuminance():
+    """Issue 11's acceptance on the shipped office: a 1-pixel camera 1 m above each of the 15
+    desk-top sensors (1 mm above the desk) sees the desk at that point; its illuminance must equal
+    the sensor's within the pixel's stated error (interpolation estimate + sampled parts) + the
+    sensor's ci95."""
+    from pathlib import Path
+    office = Path(luxsim.__file__).resolve().parent / "examples" / "office.usda"
+    res = luxsim.solve(str(office), quality="draft", seed=0)
+    g = res.grid("/World/Grids/DeskTop")
+    rows = []
+    for k, p in enumerate(g.points_m):
+        cam = Camera(position_m=p + [0, 0, 1.0], forward=[0, 0, -1], up=[0, 1, 0], tan_half_h=0.01, tan_half_v=0.01)
+        one = render_view(res, cam, 1, 1)
+        rows.append((one.illuminance_lux[0, 0], one.illuminance_error_lux[0, 0], g.illuminance_lux[k], g.ci95_lux[k]))
+    rows = np.array(rows)
+    diff = np.abs(rows[:, 0] - rows[:, 2])
+    print("\npixel lx, stated error lx, sensor lx, sensor ci95 lx, |diff| lx:")
+    print(np.column_stack([rows, diff]).round(2))
+    assert len(rows) == 15 and np.all(rows[:, 2] > 400)
+    assert np.all(diff <= rows[:, 1] + rows[:, 3])
