@@ -62,3 +62,16 @@ def scene(surfaces, luminaires, grids=(), rho=0.5, closed=None) -> Scene:
 
 def grid(points, normals, path="/Grid") -> SensorGrid:
     return SensorGrid(path, np.asarray(points, float), np.asarray(normals, float))
+
+
+def merge_surfaces(*parts: Surfaces) -> Surfaces:
+    """One Surfaces of several, each part its own prim ``/Part<k>`` (materials kept)."""
+    V, T, M, P, off = [], [], [], [], 0
+    for k, s in enumerate(parts):
+        V.append(s.vertices_m)
+        T.append(s.triangles + off)
+        off += len(s.vertices_m)
+        M.append(s.material_index)
+        P.append(np.full(len(s.triangles), k))
+    return Surfaces(np.concatenate(V), np.concatenate(T), np.concatenate(M), np.concatenate(P),
+                    [f"/Part{k}" for k in range(len(parts))])

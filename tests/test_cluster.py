@@ -20,7 +20,7 @@ from luxsim.mesh import mesh_scene, patch_edge_for
 from luxsim.quality import get_quality
 from luxsim.scene import Surfaces
 from luxsim.energy import ENERGY_TOLERANCE
-from scenes import box_surfaces, grid, point_source, rect_emitter, scene
+from scenes import box_surfaces, grid, point_source, rect_emitter, scene, merge_surfaces
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from openplan import DESK_SIZE, DESK_THICKNESS, rounded_slab  # noqa: E402  the benchmark's 20 164-triangle desk
@@ -28,18 +28,6 @@ from openplan import DESK_SIZE, DESK_THICKNESS, rounded_slab  # noqa: E402  the 
 ROOM = 4.0
 SOURCE = (1.3, 2.4, 1.5)
 FLUX = 1000.0
-
-
-def _merge(*parts: Surfaces) -> Surfaces:
-    V, T, M, P, off = [], [], [], [], 0
-    for k, s in enumerate(parts):
-        V.append(s.vertices_m)
-        T.append(s.triangles + off)
-        off += len(s.vertices_m)
-        M.append(s.material_index)
-        P.append(np.full(len(s.triangles), k))
-    return Surfaces(np.concatenate(V), np.concatenate(T), np.concatenate(M), np.concatenate(P),
-                    [f"/Part{k}" for k in range(len(parts))])
 
 
 def fine_floor(size: float, k: int) -> Surfaces:
@@ -58,13 +46,13 @@ def room(k: int | None):
     """Closed 4 m cube, rho 0.5, a point source; the floor 2 triangles (k None) or 2 k^2."""
     box = box_surfaces((ROOM, ROOM, ROOM))
     if k is None:
-        surf = _merge(box)
+        surf = merge_surfaces(box)
         floor_prim = None
     else:
         z0 = (box.corners()[:, :, 2] == 0.0).all(axis=1)
         walls = Surfaces(box.vertices_m, box.triangles[~z0], box.material_index[~z0], np.zeros(int((~z0).sum()), int),
                          ["/Walls"])
-        surf = _merge(walls, fine_floor(ROOM, k))
+        surf = merge_surfaces(walls, fine_floor(ROOM, k))
         floor_prim = 1
     sc = scene(surf, [point_source(SOURCE, FLUX)], [grid([[2.0, 2.0, 0.8], [1.0, 3.0, 0.8]], [[0, 0, 1]] * 2)],
                rho=0.5, closed=True)
@@ -118,7 +106,7 @@ def test_fine_floor_costs_a_floor_and_gets_the_closed_form_flux(k):
 
 
 def _desk_scene(desk: Surfaces):
-    return scene(_merge(box_surfaces((6.0, 6.0, 2.8)), desk), [point_source((3.0, 3.0, 2.7), 3000.0)],
+    return scene(merge_surfaces(box_surfaces((6.0, 6.0, 2.8)), desk), [point_source((3.0, 3.0, 2.7), 3000.0)],
                  [grid([[1.0, 1.0, 0.75]], [[0, 0, 1]])], closed=True)
 
 
@@ -160,7 +148,7 @@ def test_rounded_20k_triangle_desk_costs_at_most_twice_a_box_desk(preset):
 
 
 def test_rounded_desk_solve_closes_the_energy_balance():
-    sc = scene(_merge(box_surfaces((6.0, 6.0, 2.8)), _rounded_desk()), [rect_emitter((3.0, 3.0, 2.79), (0.6, 0.6), flux_lm=3000.0)],
+    sc = scene(merge_surfaces(box_surfaces((6.0, 6.0, 2.8)), _rounded_desk()), [rect_emitter((3.0, 3.0, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.75], [3.2, 3.0, 0.8]], [[0, 0, 1]] * 2)])
     res = luxsim.solve(sc, quality="draft", seed=1, mesh_error=False, direct_points_per_patch=4)  # as test_furniture
     p = res.internals["patches"]

@@ -6,6 +6,9 @@ decades).  Now F must come out physical -- rows <= 1, reciprocal -- and the ener
 the escape counted by rays, must close.
 """
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -13,34 +16,17 @@ import scipy.sparse as sp
 import luxsim
 from luxsim.energy import ENERGY_TOLERANCE
 from luxsim.scene import Surfaces
-from scenes import box_surfaces, grid, rect_emitter, scene
+from scenes import box_surfaces, grid, rect_emitter, scene, merge_surfaces
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from openplan import rounded_slab as openplan_rounded_slab  # noqa: E402
 
 
-def _merge(*parts: Surfaces) -> Surfaces:
-    V, T, M, P, off = [], [], [], [], 0
-    for k, s in enumerate(parts):
-        V.append(s.vertices_m)
-        T.append(s.triangles + off)
-        off += len(s.vertices_m)
-        M.append(s.material_index)
-        P.append(np.full(len(s.triangles), k))
-    return Surfaces(np.concatenate(V), np.concatenate(T), np.concatenate(M), np.concatenate(P),
-                    [f"/Part{k}" for k in range(len(parts))])
-
-
-def rounded_slab(centre, size, n: int, exponent: float = 0.15) -> Surfaces:
-    """A box with rounded edges: a superellipsoid, n x 2n quads (4 n^2 triangles, slivers at the
-    poles and along the rounded edges, areas spanning four decades)."""
-    th = np.linspace(0.0, np.pi, n + 1)
-    ph = np.linspace(0.0, 2 * np.pi, 2 * n, endpoint=False)
-    T_, P_ = np.meshgrid(th, ph, indexing="ij")
-    unit = np.stack([np.sin(T_) * np.cos(P_), np.sin(T_) * np.sin(P_), np.cos(T_)], axis=-1)
-    V = (np.asarray(centre) + 0.5 * np.asarray(size) * np.sign(unit) * np.abs(unit) ** exponent).reshape(-1, 3)
-    m = 2 * n
-    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
-    a, b = i * m + j, i * m + (j + 1) % m
-    c, d = a + m, b + m
-    tri = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+def rounded_slab(centre, size, n: int) -> Surfaces:
+    """A box with rounded edges (the benchmark's superellipsoid, ``benchmarks/openplan.py``):
+    n x 2n quads, 4 n^2 triangles, slivers at the poles and along the rounded edges, areas
+    spanning four decades."""
+    V, tri = openplan_rounded_slab(centre, size, k=n)
     return Surfaces(V, tri, np.zeros(len(tri), int), np.zeros(len(tri), int), ["/Slab"])
 
 
@@ -49,7 +35,7 @@ def test_desk_1cm_above_floor_and_rounded_20k_triangle_desk_solve_physically(clu
     desk = box_surfaces((1.2, 0.6, 0.72), origin=(0.4, 0.4, 0.01), inward=False)  # 1 cm gap
     slab = rounded_slab((2.6, 1.8, 0.40), (1.4, 0.7, 0.78), 70)  # 19 600 triangles
     assert slab.n_triangles == 19600
-    sc = scene(_merge(box_surfaces((4.0, 3.0, 2.8)), desk, slab),
+    sc = scene(merge_surfaces(box_surfaces((4.0, 3.0, 2.8)), desk, slab),
                [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.8], [3.0, 2.4, 0.8]], [[0, 0, 1]] * 2)])
     res = luxsim.solve(sc, quality="draft", seed=1, direct_points_per_patch=4, mesh_error=False,

@@ -76,6 +76,21 @@ def test_camera_in_a_centimetre_y_up_stage_is_read_in_metres(tmp_path):
     np.testing.assert_allclose(origins[:, 0], [0.995, 1.005], atol=1e-12)
 
 
+def _pixels_above_sensors(res, g, height_m: float, tan_half: float) -> np.ndarray:
+    """(S, 4): a 1-pixel camera ``height_m`` above each sensor of grid ``g`` looking straight down:
+    its illuminance, its stated error, the sensor's illuminance and ci95, lx (printed with |diff|)."""
+    rows = []
+    for k, p in enumerate(g.points_m):  # one tiny render per sensor (a few dozen)
+        cam = Camera(position_m=p + [0, 0, height_m], forward=[0, 0, -1], up=[0, 1, 0], tan_half_h=tan_half,
+                     tan_half_v=tan_half)
+        one = render_view(res, cam, 1, 1)
+        rows.append((one.illuminance_lux[0, 0], one.illuminance_error_lux[0, 0], g.illuminance_lux[k], g.ci95_lux[k]))
+    rows = np.array(rows)
+    print("\npixel lx, stated error lx, sensor lx, sensor ci95 lx, |diff| lx:")
+    print(np.column_stack([rows, np.abs(rows[:, 0] - rows[:, 2])]).round(2))
+    return rows
+
+
 def test_pixels_looking_at_floor_sensors_report_their_illuminance_within_the_stated_error(floor_room):
     """The centre pixel of the stage's camera, and a 1-pixel camera straight above each floor
     sensor, see the sensor's point: the pixel's illuminance must equal the sensor's within the
@@ -84,15 +99,9 @@ def test_pixels_looking_at_floor_sensors_report_their_illuminance_within_the_sta
     g = res.grid("/World/Floor")
     img = render_view(res, read_camera(str(path), "/World/Cam"), 5, 5)
     assert img.shape == (5, 5) and img.patch[2, 2] >= 0
-    rows = [(img.illuminance_lux[2, 2], img.illuminance_error_lux[2, 2], g.illuminance_lux[0], g.ci95_lux[0])]
-    for k, p in enumerate(g.points_m):
-        cam = Camera(position_m=p + [0, 0, 1.5], forward=[0, 0, -1], up=[0, 1, 0], tan_half_h=0.1, tan_half_v=0.1)
-        one = render_view(res, cam, 1, 1)
-        rows.append((one.illuminance_lux[0, 0], one.illuminance_error_lux[0, 0], g.illuminance_lux[k], g.ci95_lux[k]))
-    rows = np.array(rows)
+    rows = np.vstack([[(img.illuminance_lux[2, 2], img.illuminance_error_lux[2, 2], g.illuminance_lux[0], g.ci95_lux[0])],
+                      _pixels_above_sensors(res, g, 1.5, 0.1)])
     diff = np.abs(rows[:, 0] - rows[:, 2])
-    print("pixel lx, stated error lx, sensor lx, sensor ci95 lx, |diff| lx:")
-    print(np.column_stack([rows, diff]).round(2))
     assert np.all(diff <= rows[:, 1] + rows[:, 3])
     assert np.all(rows[:, 0] > 0)
 
@@ -169,14 +178,7 @@ def test_office_view_pixels_above_the_desk_sensors_report_their_illuminance():
     office = Path(luxsim.__file__).resolve().parent / "examples" / "office.usda"
     res = luxsim.solve(str(office), quality="draft", seed=0)
     g = res.grid("/World/Grids/DeskTop")
-    rows = []
-    for k, p in enumerate(g.points_m):
-        cam = Camera(position_m=p + [0, 0, 1.0], forward=[0, 0, -1], up=[0, 1, 0], tan_half_h=0.01, tan_half_v=0.01)
-        one = render_view(res, cam, 1, 1)
-        rows.append((one.illuminance_lux[0, 0], one.illuminance_error_lux[0, 0], g.illuminance_lux[k], g.ci95_lux[k]))
-    rows = np.array(rows)
+    rows = _pixels_above_sensors(res, g, 1.0, 0.01)
     diff = np.abs(rows[:, 0] - rows[:, 2])
-    print("\npixel lx, stated error lx, sensor lx, sensor ci95 lx, |diff| lx:")
-    print(np.column_stack([rows, diff]).round(2))
     assert len(rows) == 15 and np.all(rows[:, 2] > 400)
     assert np.all(diff <= rows[:, 1] + rows[:, 3])
