@@ -46,6 +46,9 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--light-cull", type=float, default=None, dest="light_cull",
                    help="many-light culling: skip the luminaires whose influence bounds sum to at most this "
                         "fraction of a receiver's direct light (a bound in ci95); 0 = every luminaire everywhere")
+    p.add_argument("--light-roulette", type=float, default=None, dest="light_roulette",
+                   help="with culling: Russian roulette of the patches' minor luminaires below this share of "
+                        "a patch's largest (unbiased, sampled; draft 0.125, other presets 0 = off)")
     p.add_argument("--form-factors", default=None, dest="form_factor_method",
                    help="monte-carlo (default) | hemicube | analytic")
     p.add_argument("--target-error", type=_relative, default=None, dest="target_error",
@@ -87,7 +90,7 @@ def solve_options(args) -> dict:
     return dict(quality=args.quality, seed=args.seed, bands=args.bands, solver=args.solver,
                 patch_edge_m=args.patch_edge_m, rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
                 tolerance=args.tolerance, form_factor_method=args.form_factor_method, mesh_error=args.mesh_error,
-                light_cull=args.light_cull,
+                light_cull=args.light_cull, light_roulette=args.light_roulette,
                 target_error=args.target_error, max_time_s=args.max_time_s, target_on=args.target_on,
                 max_memory_bytes=_memory(args.max_memory), texture_lookup=getattr(args, "texture_lookup", "prim"),
                 cluster_max_angle_deg=args.cluster_max_angle_deg)

@@ -10,7 +10,10 @@ Every sensor's ``ci95_lux`` is
 * **sampled** parts (Monte Carlo standard errors, combined in quadrature):
 
   - ``sigma_gather``: the final gather's stratified cosine-weighted rays, by the
-    collapsed-strata estimator (:func:`luxsim.gather.gather_from_hits`);
+    collapsed-strata estimator (:func:`luxsim.gather.gather_from_hits`); the patches' own
+    independent noise (shadow rays, and at draft the Russian roulette of their minor
+    luminaires, ``Quality.light_roulette``) reaches a sensor through the patches its rays hit,
+    each ray a different patch, so it is part of this sample variance;
   - ``sigma_FF``: the form factors' ray sampling, from two independent half-ray solves
     (:func:`pooled_half_sigma`: the relative error pooled over each grid);
   - ``sigma_shadow``: the sensors' shadow rays where a penumbra was sampled: the pieces of an

@@ -54,8 +54,8 @@ from .scene_checks import check_scene
 from .seeds import stage_rng
 from .spectral import spectral_setup
 from .target import solve_to_target
-from .transport.direct import (PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, SENSOR_NEAR_FIELD_SIDES,
-                               direct_illuminance)
+from .transport.direct import (PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, ROULETTE_MIN_LUMINAIRES,
+                               SENSOR_NEAR_FIELD_SIDES, direct_illuminance)
 from .transport.formfactors import split_form_factors
 from .transport.light_culling import culling_summary
 from .transport.patch_direct import patch_direct_illuminance
@@ -100,7 +100,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             adaptive_threshold: float | None = None, form_factor_method: str | None = None,
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
             max_memory_bytes: int | None = None, texture_lookup: str = "prim",
-            cluster_max_angle_deg: float | None = None, light_cull: float | None = None) -> PreparedScene:
+            cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
+            light_roulette: float | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
@@ -119,7 +120,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
                     hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
-                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull)
+                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette)
 
     report("read", 0.0)
     scene = load_scene(stage_or_path)
@@ -177,12 +178,13 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     patch_cull: list = []  # light culling (q.light_cull > 0): what was skipped, as bounds
     patch_direct, patch_bound = patch_direct_illuminance(
         patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"), q.direct_points_per_patch,
-        q.emitter_subdivision, q.shadow_samples, return_bound=True, light_cull=q.light_cull, culling_out=patch_cull)
+        q.emitter_subdivision, q.shadow_samples, return_bound=True, light_cull=q.light_cull, culling_out=patch_cull,
+        roulette_share=q.light_roulette if len(scene.luminaires) >= ROULETTE_MIN_LUMINAIRES else 0.0)
     sensor_direct, near, sensor_direct_err, sensor_exact, sensor_bound, sensor_cull = direct_illuminance(
         sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
         q.sensor_shadow_rays, return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True,
         return_exact=True, return_bound=True, near_field_sides=SENSOR_NEAR_FIELD_SIDES, light_cull=q.light_cull,
-        return_culling=True)
+        return_culling=True, minor_budgets=True)
     patch_cull = patch_cull[0] if patch_cull else None
     reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
     clock.lap("direct")
@@ -232,7 +234,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
           adaptive_threshold: float | None = None, form_factor_method: str | None = None,
           hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
           max_memory_bytes: int | None = None, texture_lookup: str = "prim",
-          cluster_max_angle_deg: float | None = None, light_cull: float | None = None) -> Results:
+          cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
+          light_roulette: float | None = None) -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -264,7 +267,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
         What ``target_error`` applies to: every sensor (default) or each grid's E_avg / E_min.
     patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
     direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
-    form_factor_method, hemicube_resolution, sensor_shadow_rays, cluster_max_angle_deg, light_cull : optional
+    form_factor_method, hemicube_resolution, sensor_shadow_rays, cluster_max_angle_deg, light_cull, \
+    light_roulette : optional
         Override the preset's knob of the same name (``None``: keep it); units and meaning in
         :class:`luxsim.quality.Quality`.
     max_memory_bytes : int, optional
@@ -285,7 +289,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
                     hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
-                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull)
+                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette)
     texture_lookup = check_texture_lookup(texture_lookup)
     scene = load_scene(stage_or_path)
     if target_error is None:

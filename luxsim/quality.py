@@ -67,6 +67,14 @@ class Quality:
         point and sensor the luminaires whose influence bounds sum to at most this fraction of
         the computed direct illuminance are skipped (the skipped part is a bound in ci95_lux,
         ``ci95_culling_lux``); 0 evaluates every pair (``reference``).
+    light_roulette : float
+        With culling, Russian roulette of the patches' minor luminaires
+        (:func:`luxsim.transport.light_culling.culled_direct`), dimensionless: a kept pair whose
+        estimated value is ``rel`` < this share of the patch point's largest is evaluated with
+        probability ``rel / share`` and weighted by its inverse -- unbiased, sampled, for the
+        patches' direct term only (sensors never), in scenes of at least
+        :data:`~luxsim.transport.direct.ROULETTE_MIN_LUMINAIRES` luminaires; 0 off (draft 0.125,
+        every other preset 0).
     """
 
     name: str
@@ -87,6 +95,7 @@ class Quality:
     sensor_shadow_rays: int = 256
     cluster_max_angle_deg: float = 25.0
     light_cull: float = 0.0
+    light_roulette: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -96,7 +105,7 @@ PRESETS: dict[str, Quality] = {
     "draft": Quality(
         name="draft", patch_edge_m=0.5, min_divisions=6, rays_per_patch=64, gather_rays=256,
         emitter_subdivision=3, shadow_samples=4, direct_points_per_patch=1, tolerance=1e-4,
-        band_tolerance=0.02, sensor_shadow_rays=64, light_cull=2e-2),
+        band_tolerance=0.02, sensor_shadow_rays=64, light_cull=2e-2, light_roulette=0.125),
     "standard": Quality(
         name="standard", patch_edge_m=0.25, min_divisions=10, rays_per_patch=256, gather_rays=1024,
         emitter_subdivision=4, shadow_samples=8, direct_points_per_patch=4, tolerance=1e-6,
@@ -136,6 +145,7 @@ _DOMAINS: dict[str, tuple[str, float, bool, float | None]] = {
     "sensor_shadow_rays": ("int", 1, True, None),
     "cluster_max_angle_deg": ("float", 0.0, True, 60.0),
     "light_cull": ("float", 0.0, True, 0.5),
+    "light_roulette": ("float", 0.0, True, 1.0),
 }
 
 

@@ -951,7 +951,13 @@ def chromaticity(XYZ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # Ohno's table search is refined from a table colour-science caches per process, so the
         # last ~1e-12 K depend on what was computed before; rounded to CCT_DECIMALS the value depends
         # only on XYZ (a batch on a cluster gives the serial run's bytes)
-        cct[ok] = np.round(np.asarray(XYZ_to_CCT_Ohno2013(good)).reshape(-1, 2)[:, 0], CCT_DECIMALS)
+        # colour-science searches its Planckian table one chromaticity at a time (~0.1 ms each): each
+        # distinct chromaticity (xy to 1e-14, far below CCT_DECIMALS) is computed once -- a scene of
+        # one spectrum and grey surfaces has a single one for all its sensors
+        key = np.round(xy[ok], 14)
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        cct_u = np.round(np.asarray(XYZ_to_CCT_Ohno2013(good[first])).reshape(-1, 2)[:, 0], CCT_DECIMALS)
+        cct[ok] = cct_u[inverse.reshape(-1)]
     return xy, cct
 
 

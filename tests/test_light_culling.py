@@ -119,9 +119,9 @@ def test_a_broken_bound_is_caught(monkeypatch):
     lums = _point_row(rng)
     pts, nrm = _points_floor(rng)
     exact = _closed_form_points(pts, nrm, lums).sum(axis=1)
-    good = light_culling.InfluenceBounds.bounds
-    monkeypatch.setattr(light_culling.InfluenceBounds, "bounds", lambda self, p, n: good(self, p, n) * np.exp(
-        -np.linalg.norm(self.centre_m[None] - np.asarray(p)[:, None], axis=2) / 3.0))
+    good = light_culling.InfluenceBounds._bounds_from  # (d^2, n . v, h) -> bound, behind bounds() and the estimates
+    monkeypatch.setattr(light_culling.InfluenceBounds, "_bounds_from",
+                        lambda self, d2, vn, h: good(self, d2, vn, h) * np.exp(-np.sqrt(d2) / 3.0))
     E = direct_illuminance(pts, nrm, lums, None, np.random.default_rng(0), light_cull=1e-3).sum(axis=1)
     lit = exact > 0
     assert np.max((exact - E)[lit] / exact[lit]) > 1e-3
@@ -196,7 +196,8 @@ def test_solve_reports_culling_bound_in_ci95_and_it_covers_the_difference(monkey
     lums = [rect_emitter((2.0 * k + 1.0, 2.0, 2.79), (0.6, 0.6), flux_lm=3600.0, path=f"/L{k}") for k in range(20)]
     xs = np.linspace(0.5, 39.5, 40)
     sc = scene(box_surfaces((40.0, 4.0, 2.8)), lums, [grid([[x, 2.0, 0.75] for x in xs], [[0, 0, 1]] * 40)])
-    kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0, tolerance=1e-10)
+    kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0, tolerance=1e-10,
+              light_roulette=0.0)  # the bound alone (the roulette: tests/test_light_budgets.py)
     cut = luxsim.solve(sc, light_cull=1e-2, **kw)
 
     def boom(*a, **k):
@@ -246,7 +247,7 @@ def test_clusters_are_culled_within_the_bound():
     # sensors facing down see only the floor: their light is the patches' reflected direct light, so
     # the culling part of their ci95 is the clusters' skipped bounds through the gather
     sc = scene(floor, lums, [grid([[x, 2.0, 0.75] for x in np.linspace(0.5, 39.5, 40)], [[0, 0, -1]] * 40)], rho=0.3)
-    kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0)
+    kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0, light_roulette=0.0)
     cut = luxsim.solve(sc, light_cull=1e-2, **kw)
     full = luxsim.solve(sc, light_cull=0.0, **kw)
     p = cut.internals["patches"]

@@ -460,3 +460,19 @@ def test_choose_bands_max_K_and_errors():
         sp.choose_bands([np.full(81, 0.5)], W, -0.01)
     with pytest.raises(InputError):
         sp.choose_bands([np.full(80, 0.5)], W, 0.01)
+
+
+def test_chromaticity_of_many_sensors_equals_colour_science_one_by_one():
+    """chromaticity() computes each distinct chromaticity once: 2 000 proportional XYZ (one
+    spectrum, grey surfaces) and 50 different ones give colour-science's Ohno 2013 CCT of each
+    row to 1e-6 K."""
+    import colour
+    from luxsim.spectral import chromaticity
+    rng = np.random.default_rng(1)
+    base = np.array([95.047, 100.0, 108.883])
+    xyz = np.concatenate([base * rng.uniform(0.1, 1e4, (2000, 1)),
+                          base * (1 + 0.05 * rng.normal(size=(50, 3)))])
+    xy, cct = chromaticity(xyz)
+    ref = np.array([colour.temperature.XYZ_to_CCT_Ohno2013(row)[0] for row in xyz[::37]])
+    np.testing.assert_allclose(cct[::37], ref, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(xy, xyz[:, :2] / xyz.sum(axis=1, keepdims=True), rtol=1e-15)

@@ -17,7 +17,7 @@ import numpy as np
 from ..raycast import RayCaster
 from ..sampling import cosine_hemisphere, stratified_unit_square, triangle_areas
 from ..scene import Luminaire
-from ..transport.analytic import triangle_irradiance_factor
+from ..transport.analytic import corners_above, triangle_irradiance_factor, unclipped_polygon_factor
 from .base import PAIR_CHUNK, DirectResult, LuminaireModel
 from .lattice import level_pieces, piece_children, piece_corners
 
@@ -497,9 +497,16 @@ class _Cells:
                 out[s:e] = self.factors(x, nx, np.tile(self.corners, (e - s, 1, 1)), r).reshape(e - s, M)
             return out
         xr, nr = x[rows], nx[rows]
-        g = triangle_irradiance_factor(xr, nr, corners[:, :3])
-        if self.shape == 4:
-            g = g + triangle_irradiance_factor(xr, nr, corners[:, [0, 2, 3]])
+        if self.shape == 3:
+            return triangle_irradiance_factor(xr, nr, corners)
+        # a parallelogram wholly above the horizon: one four-edge contour; else two clipped triangles
+        up = corners_above(xr, nr, corners)
+        g = np.empty(len(xr))
+        g[up] = unclipped_polygon_factor(xr[up], nr[up], corners[up])
+        lo = ~up
+        if lo.any():
+            g[lo] = (triangle_irradiance_factor(xr[lo], nr[lo], corners[lo][:, :3])
+                     + triangle_irradiance_factor(xr[lo], nr[lo], corners[lo][:, [0, 2, 3]]))
         return g
 
     def basis(self, uv: np.ndarray) -> np.ndarray:
@@ -620,16 +627,24 @@ class _Refiner:
             if len(p["rec"]):
                 ab = c.piece_ab(p["i"], p["j"], p["down"], p["lu"], p["lv"], N)
                 corners = c.points(p["t"][:, None], ab, N)
-                g = c.factors(x, nx, corners, p["rec"])
+                first = tests is None
+                if first and K0 == 1:  # the initial pieces are the cells: their factors are G's
+                    g = G[p["rec"], p["t"]]
+                else:
+                    g = c.factors(x, nx, corners, p["rec"])
                 keep = g > 0  # a piece the receiver does not see contributes nothing
                 p = {k: v[keep] for k, v in p.items()}
                 p.update(ab=ab[keep], corners=corners[keep], g=g[keep])
-                first = tests is None
                 if first:
                     tests = self._test_rays(p, rng)
                 keys = p["rec"][:, None] * self.key_span + self._keys(p["t"][:, None], p["ab"])
                 vis = self._lookup(keys)  # casts the corners not yet known (one Embree call)
-                seen1, seen0 = self._test_evidence(p, tests)
+                if first:  # the test rays were cast piece by piece into exactly these pieces
+                    tv = tests["v"].reshape(len(p["rec"]), -1) if self.tests and len(p["rec"]) else None
+                    seen1 = (tv == 1).any(axis=1) if tv is not None else np.zeros(len(p["rec"]), bool)
+                    seen0 = (tv == 0).any(axis=1) if tv is not None else np.zeros(len(p["rec"]), bool)
+                else:
+                    seen1, seen0 = self._test_evidence(p, tests)
                 # corners below the receiver's horizon (2) go with the others: the part of a
                 # piece the receiver sees is spanned by its corners above the horizon
                 c_lit = ((vis == 1) | (vis == 2)).all(axis=1)
@@ -739,8 +754,10 @@ class _Refiner:
         mu = np.clip(np.floor(np.sqrt(T * aspect)), 1, T).astype(np.int64)
         mv = np.maximum(T // mu, 1)
         out = rng.random((len(cn), T, 2))
-        for a, b in np.unique(np.stack([mu, mv], axis=1), axis=0):  # few distinct grid shapes
-            sel = np.flatnonzero((mu == a) & (mv == b))
+        shape_key = mu * (T + 1) + mv
+        for key in np.unique(shape_key):  # few distinct grid shapes
+            a, b = divmod(int(key), T + 1)
+            sel = np.flatnonzero(shape_key == key)
             n = int(a * b)
             gi, gj = np.meshgrid(np.arange(a), np.arange(b), indexing="ij")
             grid = np.stack([gi.ravel() / a, gj.ravel() / b], axis=-1)  # (n, 2) cell origins

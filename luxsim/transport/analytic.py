@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["triangle_irradiance_factor", "point_to_polygon_form_factor"]
+__all__ = ["triangle_irradiance_factor", "unclipped_polygon_factor", "point_to_polygon_form_factor"]
 
 
 def _clip_above(tri: np.ndarray, x: np.ndarray, n: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +43,60 @@ def _clip_above(tri: np.ndarray, x: np.ndarray, n: np.ndarray, eps: float) -> tu
     return buf, count
 
 
+def unclipped_polygon_factor(points_m: np.ndarray, normals: np.ndarray, polygons_m: np.ndarray) -> np.ndarray:
+    """Lambert's contour integral for planar convex polygons wholly above each receiver's plane.
+
+    The same sum as :func:`triangle_irradiance_factor` without the horizon clip (V edges, no
+    sorting, components written out): valid where no corner is below the receiver's tangent
+    plane (corners *in* the plane only add edges along the horizon, which the sum handles as
+    they are).  For a triangle it is the clipped path's sum without its zero-length padding
+    edges.
+
+    Parameters
+    ----------
+    points_m : ndarray (P, 3)
+        Receiving points, metres.
+    normals : ndarray (P, 3)
+        Unit receiver normals.
+    polygons_m : ndarray (P, V, 3)
+        Planar convex polygons (a triangle, a parallelogram), corners counter-clockwise about
+        their emitting normal, metres.
+
+    Returns
+    -------
+    ndarray (P,)
+        E / L in sr; zero where the receiver is behind the polygon's front side.
+    """
+    x = np.asarray(points_m, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    poly = np.asarray(polygons_m, dtype=np.float64)
+    V = poly.shape[1]
+    e1 = poly[:, 1] - poly[:, 0]
+    e2 = poly[:, 2] - poly[:, 0]
+    m = np.cross(e1, e2)
+    front = np.einsum("pc,pc->p", x - poly[:, 0], m) > 0.0
+    r = poly - x[:, None]
+    rn = r[:, (np.arange(V) + 1) % V]
+    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    sx, sy, sz = rn[..., 0], rn[..., 1], rn[..., 2]
+    cx = ry * sz - rz * sy
+    cy = rz * sx - rx * sz
+    cz = rx * sy - ry * sx
+    cn = np.sqrt(cx * cx + cy * cy + cz * cz)
+    beta = np.arctan2(cn, rx * sx + ry * sy + rz * sz)
+    cdn = cx * n[:, 0:1] + cy * n[:, 1:2] + cz * n[:, 2:3]
+    u_dot_n = np.divide(cdn, cn, out=np.zeros_like(cn), where=cn > 0)
+    g = -0.5 * np.sum(beta * u_dot_n, axis=1)
+    return np.where(front, np.maximum(g, 0.0), 0.0)
+
+
+def corners_above(points_m: np.ndarray, normals: np.ndarray, polygons_m: np.ndarray, eps_m: float = 0.0) -> np.ndarray:
+    """Whether every corner of each polygon (P, V, 3) lies above the receiver's plane by more
+    than ``eps_m`` (P,): those rows need no horizon clip (:func:`unclipped_polygon_factor`)."""
+    d = np.einsum("pkc,pc->pk", polygons_m - points_m[:, None], normals)
+    return (d > eps_m).all(axis=1)
+
+
 def triangle_irradiance_factor(points_m: np.ndarray, normals: np.ndarray, triangles_m: np.ndarray,
                                eps_m: float = 0.0) -> np.ndarray:
     """Unoccluded irradiance per unit luminance, pi * F(dA -> triangle), for paired rows.
@@ -68,6 +122,19 @@ def triangle_irradiance_factor(points_m: np.ndarray, normals: np.ndarray, triang
     x = np.asarray(points_m, dtype=np.float64)
     n = np.asarray(normals, dtype=np.float64)
     tri = np.asarray(triangles_m, dtype=np.float64)
+    up = corners_above(x, n, tri, eps_m)
+    if up.all():  # nothing to clip (the common case: an emitter above its receivers)
+        return unclipped_polygon_factor(x, n, tri)
+    if up.any():
+        out = np.empty(len(x))
+        out[up] = unclipped_polygon_factor(x[up], n[up], tri[up])
+        out[~up] = _clipped_triangle_factor(x[~up], n[~up], tri[~up], eps_m)
+        return out
+    return _clipped_triangle_factor(x, n, tri, eps_m)
+
+
+def _clipped_triangle_factor(x: np.ndarray, n: np.ndarray, tri: np.ndarray, eps_m: float) -> np.ndarray:
+    """:func:`triangle_irradiance_factor` for rows with a corner below the horizon: clip, then sum."""
     m = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     front = np.einsum("pc,pc->p", x - tri[:, 0], m) > 0.0
     poly, count = _clip_above(tri, x, n, eps_m)

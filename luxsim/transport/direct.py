@@ -36,7 +36,8 @@ from ..scene import Luminaire
 from .light_culling import culled_direct
 
 __all__ = ["direct_illuminance", "FAR_FIELD_TOLERANCE", "PATCH_FAR_FIELD_TOLERANCE", "PROBE_FAR_FIELD_TOLERANCE",
-           "SENSOR_NEAR_FIELD_SIDES", "PROBE_LIGHT_CULL"]
+           "SENSOR_NEAR_FIELD_SIDES", "PROBE_LIGHT_CULL", "MINOR_PAIR_MIN_RAYS",
+           "ROULETTE_MIN_LUMINAIRES"]
 
 PATCH_FAR_FIELD_TOLERANCE = 1e-2
 """Far-field tolerance for patch receivers (dimensionless): their direct term only feeds the
@@ -54,6 +55,15 @@ which patches to split (corners differing from the centre by more than ``adaptiv
 15 % at standard) and are never reported; the bound is 4-9x the actual error, so its values are
 within ~2 %, as good as the former 5x rule's."""
 
+MINOR_PAIR_MIN_RAYS = 9
+"""Fewest shadow rays a minor pair (``minor_budgets``) of an area emitter gets: the draft patches'
+budget, enough for a rectangle's four corner rays, two test rays and a verifying sample."""
+
+ROULETTE_MIN_LUMINAIRES = 16
+"""The patches' Russian roulette (``Quality.light_roulette``) runs only in scenes with at least
+this many luminaires: below it a patch keeps few pairs anyway, and an exact result (a furnace, a
+room of a few panels) is worth more than the saving."""
+
 PROBE_LIGHT_CULL = 1e-2
 """Light-culling tolerance of the adaptive-subdivision probe when culling is on (the larger of
 this and the preset's ``light_cull``): its values only decide which patches to split."""
@@ -66,7 +76,8 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
                        return_stderr: bool = False, return_exact: bool = False, return_bound: bool = False,
                        far_field_tolerance: float = FAR_FIELD_TOLERANCE,
                        near_field_sides: int | None = None, light_cull: float = 0.0,
-                       return_culling: bool = False) -> np.ndarray | tuple[np.ndarray, ...]:
+                       return_culling: bool = False, minor_budgets: bool = False,
+                       roulette_share: float = 0.0) -> np.ndarray | tuple[np.ndarray, ...]:
     """Direct illuminance at points from each luminaire.
 
     Parameters
@@ -111,6 +122,16 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
     return_culling : bool
         Also return the :class:`~luxsim.transport.light_culling.CullReport` (None when nothing
         was culled).
+    minor_budgets : bool
+        With culling: a kept pair whose estimated unoccluded value is below 1/4 (1/16) of the
+        receiver's largest pair gets 1/4 (1/16) of ``shadow_rays`` towards an area emitter, at
+        least :data:`MINOR_PAIR_MIN_RAYS` (:func:`~luxsim.transport.light_culling.budget_class`:
+        rays in proportion to the value, the variance-optimal allocation); their shadow-ray noise
+        is in ``stderr`` as before.  For sensors, which carry many rays per pair.
+    roulette_share : float
+        With culling: Russian roulette of the minor kept pairs, unbiased and sampled
+        (:func:`~luxsim.transport.light_culling.culled_direct`); for patches only (their noise
+        reaches the sensors through the final gather's sample variance).  0: off.
 
     Returns
     -------
@@ -150,13 +171,18 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
     report = None
     if light_cull > 0 and len(models) > 1:  # many luminaires: only the pairs that matter
 
-        def evaluate(j: int, idx: np.ndarray):
+        def evaluate(j: int, idx: np.ndarray, budget_class: int = 0):
             kw = {"tolerance": far_field_tolerance} if isinstance(models[j], PhotometricModel) else {}
-            return models[j].direct_illuminance_detailed(pts[idx], nrm[idx], caster, rng, shadow_rays=n_area,
+            rays = n_area
+            if budget_class:
+                rays = min(n_area, max(n_area // (4 ** budget_class), MINOR_PAIR_MIN_RAYS))
+            return models[j].direct_illuminance_detailed(pts[idx], nrm[idx], caster, rng, shadow_rays=rays,
                                                          shadow_samples=shadow_samples, near_field_sides=sides,
                                                          **kw)
 
-        out, near, err, exact, bound, report = culled_direct(pts, nrm, models, evaluate, light_cull)
+        out, near, err, exact, bound, report = culled_direct(pts, nrm, models, evaluate, light_cull,
+                                                             budget_classes=minor_budgets,
+                                                             roulette_share=roulette_share, rng=rng)
     else:
         for j, model in enumerate(models):  # few luminaires; each call is vectorised over points
             if model.flux_lm == 0:

@@ -41,7 +41,7 @@ from ..errors import InputError
 from ..mesh import Patches
 from ..seeds import require_rng
 from ..raycast import RayCaster
-from .analytic import triangle_irradiance_factor
+from .analytic import triangle_irradiance_factor, unclipped_polygon_factor
 
 __all__ = ["MAX_PAIR_POINTS", "EDGE_POINTS", "VERTEX_POINTS", "adjacent_pairs", "collapsed_gauss_rule",
            "pair_form_factors", "neighbour_pairs", "near_field_form_factors", "analytic_raw"]
@@ -125,24 +125,6 @@ def _scene_eps(patches: Patches) -> float:
     return 1e-9 * (float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 1.0)
 
 
-def _unclipped_factor(x: np.ndarray, n: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """pi F(dA -> triangle) for triangles wholly above each receiver's tangent plane.
-
-    The same contour integral as :func:`triangle_irradiance_factor` without the horizon clip
-    (three edges, no sorting): valid, and identical, when no corner is below the plane.
-    """
-    m = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    front = np.einsum("pc,pc->p", x - tri[:, 0], m) > 0.0
-    r = tri - x[:, None]
-    r_next = r[:, [1, 2, 0]]
-    c = np.cross(r, r_next)
-    cn = np.sqrt(np.einsum("pkc,pkc->pk", c, c))
-    beta = np.arctan2(cn, np.einsum("pkc,pkc->pk", r, r_next))
-    u_dot_n = np.divide(np.einsum("pkc,pc->pk", c, n), cn, out=np.zeros_like(cn), where=cn > 0)
-    g = -0.5 * np.sum(beta * u_dot_n, axis=1)
-    return np.where(front, np.maximum(g, 0.0), 0.0)
-
-
 def _rule_sum(patches: Patches, i: np.ndarray, j: np.ndarray, bary: np.ndarray, w: np.ndarray,
               eps_m: float, caster: RayCaster | None, rng: np.random.Generator) -> np.ndarray:
     """sum_k w_k F(dA_{x_k(i)} -> j) [* visibility] for pairs (i, j) with one rule, chunked."""
@@ -165,7 +147,7 @@ def _rule_sum(patches: Patches, i: np.ndarray, j: np.ndarray, bary: np.ndarray, 
         tri = C[jj]
         up = np.repeat(above[s:e], Q)
         f = np.empty(len(x))
-        f[up] = _unclipped_factor(x[up], nx[up], tri[up]) / np.pi
+        f[up] = unclipped_polygon_factor(x[up], nx[up], tri[up]) / np.pi
         f[~up] = triangle_irradiance_factor(x[~up], nx[~up], tri[~up], eps_m=eps_m) / np.pi
         if caster is not None:
             vis = np.flatnonzero(f > 0)

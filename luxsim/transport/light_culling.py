@@ -56,7 +56,8 @@ import numpy as np
 from ..luminaires import LuminaireModel
 from ..luminaires.base import DirectResult
 
-__all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary"]
+__all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary",
+           "budget_class", "MINOR_SHARE", "MINOR_CLASSES"]
 
 #: Pass 1 skips while the skipped bound sum is <= tol / PASS1_SAFETY of the kept pairs' estimated
 #: unoccluded value (a margin for occlusion and the estimate's error; receivers that then miss
@@ -92,23 +93,36 @@ class InfluenceBounds:
     planar: np.ndarray
     two_sided: np.ndarray
 
-    def bounds(self, points_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """Influence bound of every luminaire at each receiver, lx, shape (P, J)."""
-        x = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 3)
-        nr = np.asarray(normals, dtype=np.float64).reshape(-1, 1, 3)
-        v = self.centre_m[None] - x                                    # (P, J, 3) receiver -> centre
-        d = np.sqrt(np.einsum("pjc,pjc->pj", v, v))
+    def _pair_terms(self, points_m: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per pair (P, J): ``d^2 = |c - x|^2``, ``n_r . (c - x)`` and the planar emitter's height
+        ``h`` (``|m . (x - c)|`` two-sided, else clipped at 0), component by component."""
+        x = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+        nr = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        c, m = self.centre_m, self.plane_normal
+        vx = c[None, :, 0] - x[:, 0:1]
+        vy = c[None, :, 1] - x[:, 1:2]
+        vz = c[None, :, 2] - x[:, 2:3]
+        d2 = vx * vx + vy * vy + vz * vz
+        vn = vx * nr[:, 0:1] + vy * nr[:, 1:2] + vz * nr[:, 2:3]
+        h = -(vx * m[None, :, 0] + vy * m[None, :, 1] + vz * m[None, :, 2])  # m . (x - c)
+        h = np.where(self.two_sided[None], np.abs(h), np.maximum(h, 0.0))
+        return d2, vn, h
+
+    def _bounds_from(self, d2: np.ndarray, vn: np.ndarray, h: np.ndarray) -> np.ndarray:
+        d = np.sqrt(d2)
         r = self.radius_m[None]
         gap = d - r
         far = gap > 0
         g = np.where(far, gap, 1.0)
-        k_r = np.clip((np.einsum("pjc,pjc->pj", v, nr) + r) / g, 0.0, 1.0)
-        h = -np.einsum("pjc,jc->pj", v, self.plane_normal)            # m . (x - c)
-        h = np.where(self.two_sided[None], np.abs(h), np.maximum(h, 0.0))
+        k_r = np.clip((vn + r) / g, 0.0, 1.0)
         geo = np.where(self.planar[None], h / g, 1.0)
-        b = self.peak_lux_m2[None] * k_r * geo / g ** 2
+        b = self.peak_lux_m2[None] * k_r * geo / (g * g)
         b = np.where(far, np.minimum(b, self.cap_lux[None]), self.cap_lux[None])
         return np.where(k_r > 0, b, np.where(far, 0.0, b))
+
+    def bounds(self, points_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Influence bound of every luminaire at each receiver, lx, shape (P, J)."""
+        return self._bounds_from(*self._pair_terms(points_m, normals))
 
     def bounds_and_estimates(self, points_m: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The bounds (P, J) and a cheap estimate of each pair's unoccluded value, lx.
@@ -118,16 +132,10 @@ class InfluenceBounds:
         (``I_max cos / d^2`` is already an estimate from above) and inside the bounding sphere.
         It only guides the first pass (:func:`culled_direct`); the stated bound never rests on it.
         """
-        b = self.bounds(points_m, normals)
-        x = np.asarray(points_m, dtype=np.float64).reshape(-1, 1, 3)
-        nr = np.asarray(normals, dtype=np.float64).reshape(-1, 1, 3)
-        v = self.centre_m[None] - x
-        d2 = np.einsum("pjc,pjc->pj", v, v)
-        h = -np.einsum("pjc,jc->pj", v, self.plane_normal)
-        h = np.where(self.two_sided[None], np.abs(h), np.maximum(h, 0.0))
-        cos_r = np.maximum(np.einsum("pjc,pjc->pj", v, nr), 0.0)  # times d
+        d2, vn, h = self._pair_terms(points_m, normals)
+        b = self._bounds_from(d2, vn, h)
         with np.errstate(divide="ignore", invalid="ignore"):
-            est = self.peak_lux_m2[None] * h * cos_r / (d2 * d2)
+            est = self.peak_lux_m2[None] * h * np.maximum(vn, 0.0) / (d2 * d2)
         use = self.planar[None] & (d2 > self.radius_m[None] ** 2)
         return b, np.where(use, np.minimum(est, b), b)
 
@@ -233,6 +241,10 @@ class CullReport:
     pairs_evaluated, pairs_total : int
     receivers_second_pass : int
         Receivers whose first-pass skip exceeded ``tolerance x E`` and were re-opened.
+    roulette_share : float
+        Russian roulette of minor pairs (:func:`culled_direct`), 0 when off.
+    roulette_pairs, roulette_evaluated : int
+        Minor kept pairs that went through the roulette, and those of them evaluated.
     """
 
     tolerance: float
@@ -243,6 +255,9 @@ class CullReport:
     pairs_evaluated: int
     pairs_total: int
     receivers_second_pass: int
+    roulette_share: float = 0.0
+    roulette_pairs: int = 0
+    roulette_evaluated: int = 0
 
     @property
     def luminaires_per_receiver(self) -> float:
@@ -256,6 +271,8 @@ class CullReport:
                 "luminaires_per_receiver": self.luminaires_per_receiver,
                 "pairs_evaluated": int(self.pairs_evaluated), "pairs_total": int(self.pairs_total),
                 "receivers_second_pass": int(self.receivers_second_pass),
+                "roulette_share": float(self.roulette_share), "roulette_pairs": int(self.roulette_pairs),
+                "roulette_evaluated": int(self.roulette_evaluated),
                 "skipped_bound_max_lux": float(self.skipped_bound_lux.sum(axis=1).max())
                 if self.skipped_bound_lux.size else 0.0}
 
@@ -267,11 +284,43 @@ class CullReport:
         k = max(int(n_points), 1)
         sk = self.skipped_bound_lux.reshape(-1, k, self.skipped_bound_lux.shape[1]).mean(axis=1)
         return CullReport(self.tolerance, sk, self.n_culled, self.n_culled_positive, self.achieved_relative,
-                          self.pairs_evaluated, self.pairs_total, self.receivers_second_pass)
+                          self.pairs_evaluated, self.pairs_total, self.receivers_second_pass,
+                          self.roulette_share, self.roulette_pairs, self.roulette_evaluated)
+
+
+#: Budget classes of the kept pairs (``budget_classes=True``): a pair whose estimated unoccluded
+#: value is below ``MINOR_SHARE ** c`` of the receiver's largest is in class ``c`` (at most
+#: ``MINOR_CLASSES``); the caller gives it ``MINOR_SHARE ** c`` of the shadow-ray budget.
+MINOR_SHARE = 0.25
+MINOR_CLASSES = 2
+
+
+def budget_class(estimates: np.ndarray) -> np.ndarray:
+    """Shadow-ray budget class (P, J) int8 of each pair from its estimated unoccluded value,
+    relative to the receiver's largest: 0 at >= 1/4 of it, 1 at >= 1/16, else 2.
+
+    Shadow-ray noise of a pair is proportional to its value over the square root of its rays, so
+    the variance-optimal allocation (Neyman) gives each pair rays in proportion to its value;
+    the classes quantise that in factors of 4 (docs/direct-light.md, "Light culling")."""
+    est = np.asarray(estimates, dtype=np.float64)
+    top = est.max(axis=1, keepdims=True) if est.shape[1] else np.zeros((len(est), 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+    c = np.zeros(est.shape, dtype=np.int8)
+    for k in range(1, MINOR_CLASSES + 1):
+        c[rel < MINOR_SHARE ** k] = k
+    return c
+
+
+#: Russian roulette of minor pairs (``roulette_share``): a kept pair whose estimated unoccluded
+#: value is a fraction ``rel`` of the receiver's largest, ``rel < share``, is evaluated with
+#: probability ``rel / share`` and weighted by its inverse (docs/direct-light.md).
+ROULETTE_SHARE = 0.25
 
 
 def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel],
-                  evaluate: Callable[[int, np.ndarray], DirectResult], tolerance: float
+                  evaluate: Callable[..., DirectResult], tolerance: float, budget_classes: bool = False,
+                  roulette_share: float = 0.0, rng: np.random.Generator | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, CullReport]:
     """Direct illuminance per luminaire, evaluating only the pairs that matter (module docstring).
 
@@ -286,6 +335,20 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         photometric near field); called once or twice per luminaire, each call vectorised.
     tolerance : float
         Stated relative bound (> 0): the skipped part is <= tolerance x the computed value.
+    budget_classes : bool
+        Also classify every pair by its estimated share (:func:`budget_class`) and call
+        ``evaluate(j, receiver_index, budget_class)`` once per class present: the caller gives
+        minor pairs fewer shadow rays (their noise is in the returned stderr as before).
+    roulette_share : float
+        > 0: Russian roulette on the minor kept pairs -- a pair whose estimate is ``rel <
+        roulette_share`` of the receiver's largest is evaluated with probability ``p = rel /
+        roulette_share`` (drawn from ``rng``) and its result weighted by ``1 / p``; the others
+        contribute 0.  Unbiased (each pair's expected contribution is its value), sampled: such
+        pairs are not ``exact``, and the roulette's variance, estimated without bias by
+        ``(1 - p) (E / p)^2`` for each evaluated pair, is added to its ``stderr``.  0: every
+        kept pair is evaluated.
+    rng : numpy.random.Generator, optional
+        Required with ``roulette_share > 0``.
 
     Returns
     -------
@@ -308,24 +371,47 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     rows = max(1, _PAIRS_PER_CHUNK // max(J, 1))
     keep = np.zeros((P, J), dtype=bool)
     skipped = np.zeros((P, J))
+    cls = np.zeros((P, J), dtype=np.int8) if budget_classes else None
+    roulette = roulette_share > 0
+    if roulette and rng is None:
+        raise ValueError("culled_direct: roulette_share > 0 needs rng")
+    weight = np.ones((P, J), dtype=np.float32) if roulette else None  # 1 / p of the kept pairs
+    n_roulette = [0, 0]  # minor pairs drawn into the roulette, and those of them evaluated
 
     def run(I: np.ndarray, Jj: np.ndarray) -> int:
-        order = np.argsort(Jj, kind="stable")
+        order = np.lexsort((I, Jj))  # by luminaire, receivers ascending within each
         I, Jj = I[order], Jj[order]
         cuts = np.searchsorted(Jj, np.arange(J + 1))
+        vE, vS, vB = np.zeros(len(I)), np.zeros(len(I)), np.zeros(len(I))
+        vN, vX = np.zeros(len(I), dtype=bool), np.ones(len(I), dtype=bool)
+        c_all = cls[I, Jj] if cls is not None else None
         for j in range(J):  # grouped by luminaire: each call vectorised over its receivers
-            idx = np.sort(I[cuts[j]:cuts[j + 1]])
-            if len(idx) and models[j].flux_lm != 0:
-                res = evaluate(j, idx)
-                E[idx, j], near[idx, j], err[idx, j], exact[idx, j] = (res.E_lux, res.near_field,
-                                                                      res.stderr_lux, res.exact)
-                qbound[idx, j] = res.absolute_bound()
+            lo, hi = int(cuts[j]), int(cuts[j + 1])
+            if lo == hi or models[j].flux_lm == 0:
+                continue
+            if c_all is None:
+                parts = [(np.arange(lo, hi), None)]
+            else:
+                c = c_all[lo:hi]
+                parts = [(lo + np.flatnonzero(c == k), int(k)) for k in np.unique(c)]  # a few budget classes
+            for at, k in parts:
+                res = evaluate(j, I[at]) if k is None else evaluate(j, I[at], k)
+                vE[at], vN[at], vS[at], vX[at], vB[at] = (res.E_lux, res.near_field, res.stderr_lux, res.exact,
+                                                          res.absolute_bound())
+        if roulette:  # weight 1 / p; the roulette's own variance, estimated without bias: (1 - p) (E / p)^2
+            w = weight[I, Jj].astype(np.float64)
+            vE, vB = vE * w, vB * w
+            vS = np.sqrt((vS * w) ** 2 + (1.0 - 1.0 / w) * vE ** 2)
+            vX &= w == 1.0
+        E[I, Jj], near[I, Jj], err[I, Jj], exact[I, Jj], qbound[I, Jj] = vE, vN, vS, vX, vB
         return len(I)
 
     # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept pairs' estimates
     for s in range(0, P, rows):  # receiver chunks, each vectorised
         e = min(s + rows, P)
         b, est = ib.bounds_and_estimates(pts[s:e], nrm[s:e])
+        if cls is not None:
+            cls[s:e] = budget_class(est)
         order = np.argsort(b, axis=1, kind="stable")
         bs = np.take_along_axis(b, order, axis=1)
         cs = np.cumsum(bs, axis=1)
@@ -336,8 +422,20 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         k_sorted = ~skip
         kp = np.zeros_like(k_sorted)
         np.put_along_axis(kp, order, k_sorted, axis=1)
-        keep[s:e] = kp
         skipped[s:e] = np.where(kp, 0.0, b)
+        if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
+            top = np.max(np.where(kp, est, 0.0), axis=1, keepdims=True)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+            minor = kp & (rel < roulette_share) & np.isfinite(est)
+            p = np.clip(rel / roulette_share, 1e-12, 1.0)
+            drawn = np.zeros(kp.shape, dtype=bool)
+            drawn[minor] = rng.random(int(minor.sum())) < p[minor]
+            n_roulette[0] += int(minor.sum())
+            n_roulette[1] += int((minor & drawn).sum())
+            weight[s:e] = np.where(minor & drawn, 1.0 / p, 1.0)
+            kp = kp & (~minor | drawn)
+        keep[s:e] = kp
     dark = np.array([m.flux_lm == 0 for m in models], dtype=bool)
     keep[:, dark] = False
     skipped[:, dark] = 0.0
@@ -365,7 +463,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     achieved = float((S[pos] / Esum[pos]).max()) if pos.any() else 0.0
     culled = ~keep
     report = CullReport(tol, skipped, culled.sum(axis=1), (culled & (skipped > 0)).sum(axis=1), achieved,
-                        evaluated, P * J, len(fail))
+                        evaluated, P * J, len(fail), roulette_share, n_roulette[0], n_roulette[1])
     return E, near, err, exact, qbound, report
 
 

@@ -17,7 +17,8 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
                              rng: np.random.Generator, points_per_patch: int, emitter_subdivision: int,
                              shadow_samples: int, far_field_tolerance: float = PATCH_FAR_FIELD_TOLERANCE,
                              return_bound: bool = False, light_cull: float = 0.0,
-                             culling_out: list | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                             culling_out: list | None = None, roulette_share: float = 0.0
+                             ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Direct illuminance averaged over each patch, per luminaire, lx.
 
     The mean over ``points_per_patch`` stratified points of the patch (1 = its centroid: the
@@ -50,6 +51,9 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
     culling_out : list, optional
         Receives (appended) the :class:`~luxsim.transport.light_culling.CullReport` with the
         patch means of the points' skipped bounds, (N, n_luminaires) lx (None without culling).
+    roulette_share : float
+        With culling: Russian roulette of the minor kept pairs
+        (:func:`~luxsim.transport.light_culling.culled_direct`), 0 = off.
 
     Returns
     -------
@@ -73,14 +77,14 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
         pts, nrm = pts[keep], nrm[keep]
     E, bound, report = direct_illuminance(pts, nrm, luminaires, caster, rng, emitter_subdivision, shadow_samples,
                                           return_bound=True, far_field_tolerance=far_field_tolerance,
-                                          light_cull=light_cull, return_culling=True)
+                                          light_cull=light_cull, return_culling=True, roulette_share=roulette_share)
     if len(cl):
         full_E = np.zeros((patches.n * k, E.shape[1]))
         full_b = np.zeros_like(full_E)
         full_E[keep], full_b[keep] = E, bound
         n_cl = max(n, CLUSTER_DIRECT_POINTS)
         E_c, b_c, rep_c = _cluster_direct(patches, cl, luminaires, caster, rng, n_cl, emitter_subdivision,
-                                          shadow_samples, far_field_tolerance, light_cull)
+                                          shadow_samples, far_field_tolerance, light_cull, roulette_share)
         E = full_E.reshape(patches.n, k, -1).mean(axis=1)
         bound = full_b.reshape(patches.n, k, -1).mean(axis=1)
         E[cl], bound[cl] = E_c, b_c
@@ -101,8 +105,8 @@ CLUSTER_DIRECT_POINTS = 4
 
 
 def _cluster_direct(patches: Patches, cl: np.ndarray, luminaires, caster, rng, n: int, emitter_subdivision: int,
-                    shadow_samples: int, far_field_tolerance: float, light_cull: float = 0.0
-                    ) -> tuple[np.ndarray, np.ndarray, object]:
+                    shadow_samples: int, far_field_tolerance: float, light_cull: float = 0.0,
+                    roulette_share: float = 0.0) -> tuple[np.ndarray, np.ndarray, object]:
     """Mean direct illuminance over each cluster ``cl``: stratified points on its member triangles
     (area-weighted), each with its member's normal (the cluster's flux per area), lx; with the
     quadrature bound and the points' culling report (None without culling)."""
@@ -119,7 +123,7 @@ def _cluster_direct(patches: Patches, cl: np.ndarray, luminaires, caster, rng, n
     E, bound, report = direct_illuminance(pts.reshape(-1, 3), nrm.reshape(-1, 3), luminaires, caster, rng,
                                           emitter_subdivision, shadow_samples, return_bound=True,
                                           far_field_tolerance=far_field_tolerance, light_cull=light_cull,
-                                          return_culling=True)
+                                          return_culling=True, roulette_share=roulette_share)
     return E.reshape(len(cl), n, -1).mean(axis=1), bound.reshape(len(cl), n, -1).mean(axis=1), report
 
 
@@ -141,4 +145,6 @@ def _merge_reports(plain, clusters, keep: np.ndarray, cl: np.ndarray, n_patches:
     return CullReport(parts[0].tolerance, sk, np.concatenate([r.n_culled for r in parts]),
                       np.concatenate([r.n_culled_positive for r in parts]),
                       max(r.achieved_relative for r in parts), sum(r.pairs_evaluated for r in parts),
-                      sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts))
+                      sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts),
+                      parts[0].roulette_share, sum(r.roulette_pairs for r in parts),
+                      sum(r.roulette_evaluated for r in parts))
