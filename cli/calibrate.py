@@ -31,6 +31,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--tau-factor", type=float, default=50.0,
                    help="run the chain to this many integrated autocorrelation times (default 50)")
     p.add_argument("--max-time", type=float, default=900.0, help="stop the chain after this many seconds")
+    p.add_argument("--workers", type=int, default=None,
+                   help="evaluate the chain's likelihood on a Dask LocalCluster of this many workers "
+                        "(default: in this process); the chain is the same bit for bit")
+    p.add_argument("--scheduler", default=None,
+                   help="evaluate it on the workers of this running Dask scheduler (tcp://host:8786) instead")
     return p
 
 
@@ -54,7 +59,9 @@ def run(args) -> int:
     check_number("--walkers", args.walkers, 2, integer=True, allow_none=True)
     check_number("--tau-factor", args.tau_factor, 0, lo_open=True)
     check_number("--max-time", args.max_time, 0, lo_open=True)
+    check_number("--workers", args.workers, 1, integer=True, allow_none=True)
     return run_calibration(args.scene, args.measurements, args.out, quality=args.quality,
                            mcmc_quality=args.mcmc_quality, seed=args.seed,
                            model_discrepancy_rel=args.model_discrepancy, p_threshold=args.p_threshold,
-                           n_walkers=args.walkers, tau_factor=args.tau_factor, max_time_s=args.max_time)
+                           n_walkers=args.walkers, tau_factor=args.tau_factor, max_time_s=args.max_time,
+                           scheduler=args.scheduler, n_workers=args.workers)

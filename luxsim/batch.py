@@ -28,6 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .dask_client import dask_client
 from .errors import InputError, LuxsimError
 from .output_set import sha256_file
 
@@ -131,24 +132,9 @@ def _run_serial(jobs: list[StageJob], on_done: Callable[[dict], None]) -> list[d
 
 def _run_dask(jobs: list[StageJob], scheduler: str | None, n_workers: int,
               on_done: Callable[[dict], None]) -> tuple[list[dict], dict]:
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:  # pragma: no cover - depends on the environment
-        raise InputError("--scheduler", "Dask distributed is not installed: pip install 'luxsim[distributed]' "
-                                        "(or run with --serial)") from None
-    cluster = None
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise InputError(scheduler, f"cannot connect to the Dask scheduler: {err}") from None
-        info = {"scheduler": scheduler}
-    else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-        info = {"scheduler": "LocalCluster", "workers": n_workers}
-    try:
+    with dask_client(scheduler, n_workers) as (client, info):
+        from distributed import as_completed  # installed: dask_client checked
+
         futures = client.map(run_stage, jobs, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         records: list[dict | None] = [None] * len(jobs)
@@ -162,10 +148,6 @@ def _run_dask(jobs: list[StageJob], scheduler: str | None, n_workers: int,
                        "grids": [], "files": {}}
             records[i] = rec
             on_done(rec)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return [r for r in records if r is not None], info
 
 

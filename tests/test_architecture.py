@@ -19,6 +19,7 @@ PACKAGES = {"luxsim": REPO / "luxsim", "luxsim_cli": REPO / "cli", "luxsim_valid
 LAYERS: list[tuple[str, int]] = [
     ("luxsim._version", 0), ("luxsim.errors", 0),
     ("luxsim.scene", 1), ("luxsim.sampling", 1), ("luxsim.seeds", 1), ("luxsim.output_set", 1),
+    ("luxsim.dask_client", 1),
     ("luxsim.spectral", 2), ("luxsim.photometry", 2), ("luxsim.quality", 2), ("luxsim.grids", 2), ("luxsim.floorplan", 2), ("luxsim.isolux", 2),
     ("luxsim.mesh", 2), ("luxsim.cluster", 2), ("luxsim.raycast", 2), ("luxsim.render", 2), ("luxsim.error_budget", 2), ("luxsim.stat_intervals", 3),
     ("luxsim.shading", 2), ("luxsim.tonemap", 2), ("luxsim.camera", 2),

@@ -133,7 +133,7 @@ def _moves():
 
 def run_emcee(log_prob: Callable, p0: np.ndarray, *, seed: int, names: Sequence[str], tau_factor: float = 50.0,
               min_steps: int = 200, max_steps: int = 50_000, check_every: int = 100, vectorize: bool = False,
-              max_time_s: float | None = None, burn_factor: float = 3.0) -> ChainResult:
+              max_time_s: float | None = None, burn_factor: float = 3.0, pool=None) -> ChainResult:
     """Run emcee until the chain is ``tau_factor`` integrated autocorrelation times long.
 
     Parameters
@@ -157,6 +157,10 @@ def run_emcee(log_prob: Callable, p0: np.ndarray, *, seed: int, names: Sequence[
         Also stop after this wall time (the result then reports ``converged`` honestly).
     burn_factor : float
         Discard ``burn_factor * tau_max`` steps; samples are thinned by ``tau_min / 2``.
+    pool : object with ``map(func, iterable)``, optional
+        Where emcee evaluates ``log_prob`` (e.g. :class:`luxsim.calibration.pool.WalkerPool`);
+        emcee draws its random numbers outside the map, so for a deterministic ``log_prob`` the
+        chain is the same as without a pool.
 
     Returns
     -------
@@ -171,7 +175,7 @@ def run_emcee(log_prob: Callable, p0: np.ndarray, *, seed: int, names: Sequence[
 
     p0 = np.asarray(p0, dtype=np.float64)
     nw, d = p0.shape
-    sampler = emcee.EnsembleSampler(nw, d, log_prob, vectorize=vectorize, moves=_moves())
+    sampler = emcee.EnsembleSampler(nw, d, log_prob, vectorize=vectorize, moves=_moves(), pool=pool)
     sampler.random_state = np.random.RandomState(seed % (2 ** 32)).get_state()
     t0 = time.perf_counter()
     history = []

@@ -7,15 +7,63 @@ import numpy as np
 
 from .mcmc import percentiles, run_emcee
 from .model import ParameterModel
+from .pool import WalkerPool, one_blas_thread
 from .predictor import Predictor
 
-__all__ = ["calibrate"]
+__all__ = ["calibrate", "LogPosterior"]
+
+
+class LogPosterior:
+    """log posterior of theta up to a constant, with the predicted illuminance as emcee's blob.
+
+    Likelihood: independent normal errors ``(observed - E(theta)[sel]) / sigma``.  A deterministic
+    function of theta (the prior, the model's inputs and one radiosity re-solve: no random
+    numbers, no state carried between calls), so the chain does not depend on where it is
+    evaluated (:mod:`luxsim.calibration.pool`).
+
+    Parameters
+    ----------
+    predictor : Predictor
+    model : ParameterModel
+    sel : ndarray of int
+        Sensor indices observed.
+    observed_lux, sigma_lux : ndarray (n,)
+        Observations and their standard deviations, lx.
+    """
+
+    def __init__(self, predictor: Predictor, model: ParameterModel, sel: np.ndarray, observed_lux: np.ndarray,
+                 sigma_lux: np.ndarray) -> None:
+        self.predictor = predictor
+        self.model = model
+        self.sel = np.asarray(sel)
+        self.y = np.asarray(observed_lux, dtype=np.float64)
+        self.sg = np.asarray(sigma_lux, dtype=np.float64)
+        self._nan_blob = np.full(predictor.n_sensors, np.nan)
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(log p, E)``: the log posterior (-inf outside the prior or the model) and E (S,), lx."""
+        lp = self.model.log_prior(theta)
+        if not np.isfinite(lp):
+            return -np.inf, self._nan_blob
+        R, f, ok = self.model.inputs(theta)
+        if not ok:
+            return -np.inf, self._nan_blob
+        E = self.predictor(R, f)
+        return lp - 0.5 * float(np.sum(((self.y - E[self.sel]) / self.sg) ** 2)), E
+
+    def counters(self) -> tuple[int, float]:
+        """The predictor's evaluations so far and their time, s."""
+        return self.predictor.n_evaluations, self.predictor.eval_time_s
+
+    def for_workers(self) -> "LogPosterior":
+        """The same function with :meth:`Predictor.for_workers`: what a Dask worker is sent."""
+        return LogPosterior(self.predictor.for_workers(), self.model, self.sel, self.y, self.sg)
 
 
 def calibrate(predictor: Predictor, model: ParameterModel, sel: np.ndarray, observed_lux: np.ndarray,
               sigma_lux: np.ndarray, *, seed: int, n_walkers: int | None = None, tau_factor: float = 50.0,
               max_steps: int = 50_000, max_time_s: float | None = None, p_threshold: float = 0.05,
-              n_ppc: int = 2000) -> dict:
+              n_ppc: int = 2000, client=None) -> dict:
     """Posterior of the model parameters given observed illuminances (emcee).
 
     Likelihood: independent normal errors ``(observed - E(theta)[sel]) / sigma``.  The posterior
@@ -42,30 +90,23 @@ def calibrate(predictor: Predictor, model: ParameterModel, sel: np.ndarray, obse
         Verdict "consistent" when the predictive p-value is at least this.
     n_ppc : int
         Posterior draws used for the predictive distributions and the p-value.
+    client : distributed.Client, optional
+        Evaluate the chain's log posterior on this cluster (:class:`~luxsim.calibration.pool.WalkerPool`:
+        the predictor is scattered once, the walkers mapped in one chunk per worker); the chain is
+        the serial chain, bit for bit.  The walkers' starting points are computed here.
 
     Returns
     -------
     dict
         ``chain``, ``posterior`` (per-parameter percentiles), ``predictive`` (every sensor),
-        ``chi2_min``, ``dof``, ``p_chi2``, ``p_ppc``, ``verdict``.
+        ``chi2_min``, ``dof``, ``p_chi2``, ``p_ppc``, ``verdict``, ``pool`` (the pool's
+        :meth:`~luxsim.calibration.pool.WalkerPool.summary`, or None when serial).
     """
     from scipy import stats
 
     y = np.asarray(observed_lux, dtype=np.float64)
     sg = np.asarray(sigma_lux, dtype=np.float64)
-    S = predictor.n_sensors
-    nan_blob = np.full(S, np.nan)
-
-    def log_prob(theta):
-        lp = model.log_prior(theta)
-        if not np.isfinite(lp):
-            return -np.inf, nan_blob
-        R, f, ok = model.inputs(theta)
-        if not ok:
-            return -np.inf, nan_blob
-        E = predictor(R, f)
-        return lp - 0.5 * float(np.sum(((y - E[sel]) / sg) ** 2)), E
-
+    log_prob = LogPosterior(predictor, model, sel, y, sg)
     rng = np.random.default_rng(seed)
     nw = n_walkers or max(12, 2 * model.ndim + 4)
     p0 = model.sample_prior(rng, nw)
@@ -81,8 +122,13 @@ def calibrate(predictor: Predictor, model: ParameterModel, sel: np.ndarray, obse
             p0[w, k] = float(np.sum(y * g / sg ** 2) / np.sum(g * g / sg ** 2)) * (1 + 0.005 * rng.standard_normal())
         pr = model.params[k].prior
         p0[:, k] = np.clip(p0[:, k], pr.a * 1.001, pr.b * 0.999)
-    chain = run_emcee(log_prob, p0, seed=seed, names=model.names, tau_factor=tau_factor, max_steps=max_steps,
-                      max_time_s=max_time_s, min_steps=300, check_every=50)
+    pool = None if client is None else WalkerPool(client, log_prob, shipped=log_prob.for_workers())
+    with one_blas_thread():  # as on the workers: the same bits wherever the chain is evaluated
+        chain = run_emcee(log_prob, p0, seed=seed, names=model.names, tau_factor=tau_factor, max_steps=max_steps,
+                          max_time_s=max_time_s, min_steps=300, check_every=50, pool=pool)
+    if pool is not None:
+        predictor.n_evaluations += pool.n_evaluations
+        predictor.eval_time_s += pool.eval_time_s
     th = chain.samples()
     E = chain.sample_blobs()
     lpost = chain.sample_log_prob()
@@ -107,4 +153,5 @@ def calibrate(predictor: Predictor, model: ParameterModel, sel: np.ndarray, obse
             "predictive": pred, "predictive_observed": pred_obs, "chi2_min": chi2_min, "dof": dof,
             "p_chi2": p_chi2, "p_ppc": p_ppc, "p_threshold": p_threshold,
             "verdict": "consistent" if p_ppc >= p_threshold else "inconsistent",
-            "residual_z_at_best": resid[best], "best_theta": th[best]}
+            "residual_z_at_best": resid[best], "best_theta": th[best],
+            "pool": None if pool is None else pool.summary()}

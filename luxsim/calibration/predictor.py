@@ -20,6 +20,7 @@ preparation, ``E(theta)`` is simply the fast evaluation.
 
 from __future__ import annotations
 
+import copy
 import time
 from typing import TYPE_CHECKING
 
@@ -57,6 +58,7 @@ class Predictor:
     def __init__(self, fast: PreparedScene, nominal: PreparedScene | None = None, tol: float = 1e-6) -> None:
         self.fast = fast
         self.nominal = nominal
+        self._anchored = nominal is not None
         self.tol = float(tol)
         self.n_evaluations = 0
         self.eval_time_s = 0.0
@@ -82,6 +84,27 @@ class Predictor:
         """Number of sensors S (every grid of the scene, in order)."""
         return int(len(self.fast.gather_hits))
 
+    def for_workers(self) -> "Predictor":
+        """A copy that predicts exactly as this one and pickles small: what a Dask worker is sent.
+
+        It drops what a prediction does not use: the nominal preparation (its anchor, the direct
+        illuminance per luminaire and the indirect ratio, is kept), and of the fast preparation the
+        ray caster (an Embree scene, which does not pickle; ``evaluate`` traces no rays) and the
+        form-factor halves (used only by ``evaluate(form_factor_error=True)``).  Its counters start
+        at zero.
+
+        Returns
+        -------
+        Predictor
+        """
+        out = copy.copy(self)
+        fast = copy.copy(self.fast)
+        fast.caster = None
+        fast.form_factor_halves = ()
+        out.fast, out.nominal = fast, None
+        out.n_evaluations, out.eval_time_s = 0, 0.0
+        return out
+
     def __call__(self, reflectance_81: np.ndarray, flux_scale: np.ndarray) -> np.ndarray:
         """Predicted illuminance at every sensor.
 
@@ -100,7 +123,7 @@ class Predictor:
         ev = self.fast.evaluate(reflectance_81=reflectance_81, flux_scale=flux_scale, tol=self.tol)
         self.eval_time_s += time.perf_counter() - t
         self.n_evaluations += 1
-        if self.nominal is None:
+        if not self._anchored:
             return ev.illuminance_lux
         ind = ev.gather.illuminance_lux.sum(axis=1)
         return self._direct_nom @ np.asarray(flux_scale, dtype=np.float64) + self._ratio * ind

@@ -13,6 +13,7 @@ junit.xml and predictive.csv.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import time
@@ -20,6 +21,9 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from ..dask_client import dask_client
+from ..errors import InputError
 
 from ..report import svgplot
 from ..report.document import build_report, check_out_dir, write_reports
@@ -40,7 +44,8 @@ _PERCENTILE_KEYS = ("p2.5", "p16", "p50", "p84", "p97.5")
 def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality: str = "standard",
                     mcmc_quality: str = "draft", seed: int = 0, model_discrepancy_rel: float = 0.02,
                     p_threshold: float = 0.05, n_walkers: int | None = None, tau_factor: float = 50.0,
-                    max_time_s: float = 900.0, log: Callable[[str], None] = print) -> int:
+                    max_time_s: float = 900.0, scheduler: str | None = None, n_workers: int | None = None,
+                    log: Callable[[str], None] = print) -> int:
     """Calibrate a stage's declared uncertain parameters on measured illuminances.
 
     Parameters
@@ -66,6 +71,13 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
         Run the chain to this many integrated autocorrelation times.
     max_time_s : float
         Stop the chain after this wall time, s.
+    scheduler : str, optional
+        Evaluate the chain's likelihood on the workers of this running Dask scheduler
+        (``tcp://host:8786``).
+    n_workers : int, optional
+        Evaluate it on a ``LocalCluster`` of this many workers started for the run.  Neither
+        given: in this process.  The chain is the same bit for bit wherever it is evaluated
+        (:mod:`luxsim.calibration.pool`); report.json records where (``executor``).
     log : callable(str)
         Progress and summary lines (default: print).
 
@@ -77,12 +89,18 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
     Raises
     ------
     InputError
-        Bad stage, CSV or attributes.
+        Bad stage, CSV or attributes; ``n_workers`` < 1 or given with ``scheduler``; the
+        scheduler unreachable (names the address).
     """
     from ..pipeline import prepare
     from ..scene import SensorGrid
     from ..usd.read import read_stage
 
+    if n_workers is not None and scheduler is not None:
+        raise InputError("--workers", "sizes a LocalCluster: not with --scheduler (the chain uses that scheduler's "
+                                      "workers)")
+    if n_workers is not None and n_workers < 1:
+        raise InputError("--workers", f"must be >= 1, got {n_workers}")
     t0 = time.perf_counter()
     readings: Readings = read_measurements(measurements)
     check_out_dir(out_dir)
@@ -91,17 +109,21 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
     scene.grids = list(scene.grids) + [SensorGrid(MEASUREMENT_GRID, readings.points_m, readings.normals)]
     log(f"luxsim calibrate: {len(readings)} readings, {len(params)} uncertain parameter(s): "
         + ", ".join(p.name for p in params))
-    nominal = prepare(scene, quality, seed=seed)
-    fast = nominal if mcmc_quality == quality else prepare(scene, mcmc_quality, seed=seed + 1)
-    pred = Predictor(fast, None if fast is nominal else nominal)
-    model = ParameterModel(params, fast.reflectance_81, len(scene.luminaires), flux_base=flux_base)
-    grid_slices = _grid_slices(nominal.grids)
-    msl = next(s_ for p_, s_, _ in grid_slices if p_ == MEASUREMENT_GRID)
-    sel = np.arange(msl.start, msl.stop)
-    sg = np.sqrt(readings.sigma_lux ** 2 + (model_discrepancy_rel * readings.E_lux) ** 2 + pred.nominal_sigma_lux[sel] ** 2)
-    out = calibrate(pred, model, sel, readings.E_lux, sg, seed=seed, n_walkers=n_walkers, tau_factor=tau_factor,
-                    max_time_s=max_time_s, p_threshold=p_threshold)
+    with _chain_client(scheduler, n_workers) as (client, executor):  # before the solves: a bad address fails fast
+        if client is not None:
+            log(f"luxsim calibrate: the chain's likelihood on {executor['scheduler']} ({executor['workers']} workers)")
+        nominal = prepare(scene, quality, seed=seed)
+        fast = nominal if mcmc_quality == quality else prepare(scene, mcmc_quality, seed=seed + 1)
+        pred = Predictor(fast, None if fast is nominal else nominal)
+        model = ParameterModel(params, fast.reflectance_81, len(scene.luminaires), flux_base=flux_base)
+        grid_slices = _grid_slices(nominal.grids)
+        msl = next(s_ for p_, s_, _ in grid_slices if p_ == MEASUREMENT_GRID)
+        sel = np.arange(msl.start, msl.stop)
+        sg = np.sqrt(readings.sigma_lux ** 2 + (model_discrepancy_rel * readings.E_lux) ** 2 + pred.nominal_sigma_lux[sel] ** 2)
+        out = calibrate(pred, model, sel, readings.E_lux, sg, seed=seed, n_walkers=n_walkers, tau_factor=tau_factor,
+                        max_time_s=max_time_s, p_threshold=p_threshold, client=client)
     ch = out["chain"]
+    executor = {**executor, **(out["pool"] or {})}
     pp, po = out["predictive"], out["predictive_observed"]
     rows = _reading_rows(readings, pp, po, sel, sg)
     post = _posterior_table(model, out["posterior"])
@@ -120,7 +142,7 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
             "suites": []}
     metrics = {"verdict": out["verdict"], "chi2_min": out["chi2_min"], "dof": out["dof"], "p_chi2": out["p_chi2"],
                "p_ppc": out["p_ppc"], "posterior": post, "chain": s, "notes": notes,
-               "evaluations": pred.n_evaluations,
+               "evaluations": pred.n_evaluations, "executor": executor,
                "evals_per_s_in_chain": pred.n_evaluations / pred.eval_time_s if pred.eval_time_s else None}
     plots = _plots(readings, pp["p50"][sel], po, ch, model.nominal, tau_factor)
     res = CaseResult(case, "pass" if all(c.passed for c in checks) else "fail", rows, checks, metrics, plots,
@@ -132,7 +154,7 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
     report = build_report([res], kind="calibration", suite=None, wall_time_s=time.perf_counter() - t0,
                           extra={"calibration": {"verdict": out["verdict"], "p_ppc": out["p_ppc"],
                                                  "chi2_min": out["chi2_min"], "dof": out["dof"],
-                                                 "posterior": post, "grids": grids}})
+                                                 "posterior": post, "executor": executor, "grids": grids}})
     paths = write_reports(report, out_dir, {"calibration": plots}, extra=lambda s, run_id: {
         "predictive": s.add_text("predictive.csv", predictive_csv(grid_slices, pred.nominal_lux, pp, run_id))})
     for p in post:
@@ -145,6 +167,14 @@ def run_calibration(scene_path: str, measurements: str, out_dir: str, *, quality
         f"acceptance {s['acceptance_mean']:.2f}")
     log("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0 if res.status == "pass" else 1
+
+
+def _chain_client(scheduler: str | None, n_workers: int | None):
+    """``(client, executor)`` for the chain: a Dask client (:func:`luxsim.dask_client.dask_client`), or
+    ``(None, {"scheduler": "serial"})`` when neither a scheduler nor workers are given."""
+    if scheduler is None and n_workers is None:
+        return contextlib.nullcontext((None, {"scheduler": "serial"}))
+    return dask_client(scheduler, n_workers or 1, serial_hint="(or leave out --scheduler and --workers)")
 
 
 def _grid_slices(grids: list) -> list[tuple[str, slice, object]]:
