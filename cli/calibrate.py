@@ -1,8 +1,12 @@
 """``luxsim calibrate SCENE --measurements readings.csv``: commissioning from measured illuminances.
 
+The chain's likelihood evaluations run in this process, or with ``--workers N`` on a Dask
+LocalCluster of N workers, or with ``--scheduler ADDRESS`` on a running Dask cluster: the same
+chain bit for bit (docs/batch.md).
+
 Exit status: 0 the readings are consistent with the calibrated model (and the chain converged),
 1 inconsistent or not converged, 2 bad input (stage, CSV -- the message names file and line --
-or uncertainty attributes).
+or uncertainty attributes, a bad ``--workers``, an unreachable ``--scheduler``).
 """
 
 from __future__ import annotations

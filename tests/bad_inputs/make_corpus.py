@@ -434,6 +434,9 @@ def build(folder: str | Path) -> list[Case]:
     flag("calibrate_tau_factor_zero", C + ["--tau-factor", "0", "--out", out("c6")], BAD, "--tau-factor")
     flag("calibrate_max_time_negative", C + ["--max-time", "-5", "--out", out("c7")], BAD, "--max-time")
     flag("calibrate_out_is_a_file", C + ["--out", a_file], BAD, "a_file")
+    flag("calibrate_workers_zero", C + ["--workers", "0", "--out", out("c8")], BAD, "--workers")
+    flag("calibrate_workers_with_scheduler", C + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1", "--out",
+                                                  out("c9")], BAD, "not with --scheduler")
     flag("export_missing_scene", ["export", "radiance", str(d / "missing.usda"), out("e0")], BAD, "missing.usda")
     flag("export_dir_is_a_file", ["export", "radiance", good, a_file], BAD, "a_file")
     T = ["tradeoff", good, "--quiet"]
