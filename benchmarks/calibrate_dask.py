@@ -4,21 +4,24 @@
 Usage::
 
     python benchmarks/calibrate_dask.py [--scene room|office] [--quality draft] [--steps 100]
-                                        [--walkers 8] [--workers 2] [--seed 3]
+                                        [--walkers 8] [--workers 2 | --scheduler ADDRESS] [--seed 3]
 
 ``room``: the calibration tests' 4 x 3 x 2.8 m room (tests/calibration_rooms.py, two materials, one
 panel, 6 sensors); ``office``: the shipped office example (luxsim/examples/office.usda, 55 sensors).
 The scene is prepared once at ``--quality`` (no nominal anchor); the parameters are a global flux
 scale (log-uniform) and one reflectance scale per material (normal, 5 %), the readings the
 prediction at known parameters plus 1 % noise.  The same chain (``--steps`` x ``--walkers``, seed)
-runs serially and on a ``--workers`` LocalCluster; it prints both wall times (the cluster's start
-excluded, the scatter included), the time per likelihood evaluation in each, the pool's wall time
-per map, and whether the chains are identical.
+runs serially and on a ``--workers`` LocalCluster (or ``--scheduler ADDRESS``'s workers); it prints both wall times, the time per
+likelihood evaluation in each, the pool's wall time per map, and whether the chains are identical.
+Not in the cluster's time: its start and luxsim's import on the workers (``luxsim calibrate``
+starts the cluster before it prepares the scene, and its workers import luxsim as they start);
+the scatter is in it.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -65,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quality", default="draft", help="preset of the chain's re-solves (default draft)")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--walkers", type=int, default=8)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
+    ap.add_argument("--scheduler", default=None, help="a running Dask scheduler instead of a LocalCluster")
     ap.add_argument("--seed", type=int, default=3)
     args = ap.parse_args(argv)
 
@@ -84,14 +88,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"serial:             {t_s:7.2f} s  ({p_s.n_evaluations} evaluations, "
           f"{1e3 * p_s.eval_time_s / p_s.n_evaluations:.1f} ms each)")
     t = time.perf_counter()
-    with dask_client(None, args.workers) as (client, info):
+    with dask_client(args.scheduler, args.workers) as (client, info):
         t_c = time.perf_counter() - t
+        t = time.perf_counter()
+        client.run(importlib.import_module, "luxsim.calibration.posterior")
+        t_i = time.perf_counter() - t
         p_d = Predictor(fast)
         t = time.perf_counter()
         dask = calibrate(p_d, model, sel, y, sg, client=client, **kw)
         t_d = time.perf_counter() - t
     pool = dask["pool"]
-    print(f"LocalCluster({args.workers}): {t_d:7.2f} s  (cluster start {t_c:.1f} s not included; scatter "
+    where = f"{info['scheduler']}({info['workers']})"
+    print(f"{where}: {t_d:7.2f} s  (not included: cluster start {t_c:.1f} s, luxsim imported on "
+          f"the workers {t_i:.1f} s; scatter "
           f"{pool['scatter_time_s']:.2f} s; {pool['worker_evaluations']} evaluations on the workers, "
           f"{1e3 * pool['worker_eval_time_s'] / max(pool['worker_evaluations'], 1):.1f} ms each; "
           f"{pool['maps']} maps, {1e3 * pool['map_time_s'] / pool['maps']:.1f} ms each)")

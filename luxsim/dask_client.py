@@ -39,6 +39,14 @@ def dask_client(scheduler: str | None, n_workers: int, *, serial_hint: str = "(o
     InputError
         ``distributed`` is not installed (names ``--scheduler``), or the scheduler cannot be
         reached within :data:`CONNECT_TIMEOUT_S` (names the address).
+
+    Notes
+    -----
+    The ``LocalCluster``'s workers start without the ``MALLOC_TRIM_THRESHOLD_=65536`` that Dask's
+    nanny sets by default (its other variables, one BLAS / OpenMP thread, are kept): with it, glibc
+    fixes its mmap threshold, so every array above 128 KiB is mapped and unmapped again, and a
+    worker took 500-680 page faults and 1.8-2x the time of this process for one calibration
+    re-solve of a small room (docs/batch.md); without it, < 1 fault and 1.0-1.2x.
     """
     try:
         from distributed import Client, LocalCluster
@@ -53,7 +61,12 @@ def dask_client(scheduler: str | None, n_workers: int, *, serial_hint: str = "(o
             raise InputError(scheduler, f"cannot connect to the Dask scheduler: {err}") from None
         info = {"scheduler": scheduler, "workers": len(client.nthreads())}
     else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        import dask
+
+        env = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+               if k != "MALLOC_TRIM_THRESHOLD_"}
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):  # read when the nannies are made
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
         info = {"scheduler": "LocalCluster", "workers": n_workers}
     try:

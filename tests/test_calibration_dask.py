@@ -9,6 +9,7 @@ that distributing the evaluations changes nothing.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ from luxsim.calibration.posterior import calibrate  # noqa: E402
 from luxsim.calibration.predictor import Predictor  # noqa: E402
 from luxsim.dask_client import dask_client  # noqa: E402
 from luxsim_cli.main import main  # noqa: E402
+
+
+_MALLOC_TRIM_AT_IMPORT = os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +85,17 @@ def test_blas_reductions_agree_between_this_process_and_a_worker(client):
     here = _dots(vs)
     there = client.submit(_dots, vs, pure=False).result()
     assert here == there
+
+
+def _worker_env():
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_local_cluster_workers_start_without_dasks_malloc_trim_threshold(client):
+    """With Dask's MALLOC_TRIM_THRESHOLD_=65536 a worker page-faults on every re-solve (docs/batch.md)."""
+    if _MALLOC_TRIM_AT_IMPORT:  # (a nanny copies its variables into this process's environment too)
+        pytest.skip("set in this process's environment before any cluster started, so inherited by the workers")
+    assert set(client.run(_worker_env).values()) == {(None, "1")}
 
 
 def _stage_and_readings(tmp_path):
