@@ -15,8 +15,9 @@ mesh            ``PATCH_BYTES`` per patch (corners, normals, centroids, areas, i
 visibility      ``EMBREE_BYTES_PER_TRIANGLE`` per front patch (BVH + float32 copy)
 direct          dense (receiving points x luminaires) illuminance, standard error and near-field
                 flag (17 B per pair) plus the (patches x luminaires) mean kept for the solve;
-                sensors alike; with light culling 9 B more per pair (the skipped pairs' bounds and
-                the kept mask) and the patches' mean bounds
+                sensors alike; with light culling 10 B more per pair (the skipped pairs' bounds,
+                the kept mask and the budget class), 4 B more at patch points with the roulette
+                (its weights), and the patches' mean bounds
 form factors    :func:`luxsim.transport.formfactors.estimate_form_factor_memory` (COO, CSR,
                 reciprocity correction, ray workspace) plus the two half-ray matrices kept
 gather          8 B per gather ray (the patch each ray hit)
@@ -148,12 +149,15 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     S = int(n_sensors)
     pts = N * max(1, q.direct_points_per_patch)
     half = max(1, q.rays_per_patch // 2)
-    cull = 9 if getattr(q, "light_cull", 0.0) > 0 else 0  # light culling: bounds and kept mask per pair
+    # light culling: the skipped bounds, the kept mask and the budget class per pair, and with the
+    # patches' roulette its weights (float32)
+    cull = 10 if getattr(q, "light_cull", 0.0) > 0 else 0
+    roulette = 4 if cull and getattr(q, "light_roulette", 0.0) > 0 else 0
     nnz_half = min(N * half, N * N)
     b = {
         "mesh": PATCH_BYTES * N,
         "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1),
-        "direct": (17 + cull) * pts * J + (8 + (8 if cull else 0)) * N * J + (17 + cull) * S * J,
+        "direct": (17 + cull + roulette) * pts * J + (8 + (8 if cull else 0)) * N * J + (17 + cull) * S * J,
         "form_factors": estimate_form_factor_memory(N, q.rays_per_patch) + 2 * (16 * nnz_half + 8 * (N + 1)),
         "gather": 8 * S * q.gather_rays,
         "solve": 8 * SOLVER_VECTORS * N * max(1, bands),

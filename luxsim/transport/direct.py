@@ -160,11 +160,6 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
     """
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    out = np.zeros((len(pts), len(luminaires)))
-    err = np.zeros_like(out)
-    bound = np.zeros_like(out)
-    near = np.zeros((len(pts), len(luminaires)), dtype=bool)
-    exact = np.ones((len(pts), len(luminaires)), dtype=bool)
     n_area = shadow_rays if shadow_rays is not None else emitter_subdivision ** 2
     sides = 2 * emitter_subdivision if near_field_sides is None else int(near_field_sides)
     models = [luminaire_model(lum) for lum in luminaires]  # InputError for an unknown kind
@@ -184,6 +179,11 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
                                                              budget_classes=minor_budgets,
                                                              roulette_share=roulette_share, rng=rng)
     else:
+        out = np.zeros((len(pts), len(luminaires)))
+        err = np.zeros_like(out)
+        bound = np.zeros_like(out)
+        near = np.zeros((len(pts), len(luminaires)), dtype=bool)
+        exact = np.ones((len(pts), len(luminaires)), dtype=bool)
         for j, model in enumerate(models):  # few luminaires; each call is vectorised over points
             if model.flux_lm == 0:
                 continue

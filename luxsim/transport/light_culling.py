@@ -403,7 +403,12 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
             vE, vB = vE * w, vB * w
             vS = np.sqrt((vS * w) ** 2 + (1.0 - 1.0 / w) * vE ** 2)
             vX &= w == 1.0
-        E[I, Jj], near[I, Jj], err[I, Jj], exact[I, Jj], qbound[I, Jj] = vE, vN, vS, vX, vB
+        # scatter only what differs from the arrays' defaults (dense P x J arrays, sparse pairs:
+        # every page an entry lands on is touched)
+        E[I, Jj] = vE
+        for arr, val, nz in ((near, vN, vN), (err, vS, vS != 0), (exact, vX, ~vX), (qbound, vB, vB != 0)):
+            if nz.any():
+                arr[I[nz], Jj[nz]] = val[nz]
         return len(I)
 
     # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept pairs' estimates
@@ -412,16 +417,25 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         b, est = ib.bounds_and_estimates(pts[s:e], nrm[s:e])
         if cls is not None:
             cls[s:e] = budget_class(est)
-        order = np.argsort(b, axis=1, kind="stable")
-        bs = np.take_along_axis(b, order, axis=1)
+        # luminaires provably dark for the whole chunk (a ceiling under down-lights) are skipped
+        # without sorting: their bounds are 0, and so are their estimates
+        live = np.flatnonzero(~(b <= 0.0).all(axis=0))
+        bl, el = (b, est) if len(live) == J else (b[:, live], est[:, live])
+        order = np.argsort(bl, axis=1, kind="stable")
+        bs = np.take_along_axis(bl, order, axis=1)
         cs = np.cumsum(bs, axis=1)
-        ce = np.cumsum(np.take_along_axis(est, order, axis=1), axis=1)
+        ce = np.cumsum(np.take_along_axis(el, order, axis=1), axis=1)
         with np.errstate(invalid="ignore"):  # inf - inf (a never-culled luminaire): nan, not skipped
             skip = (cs <= (tol / PASS1_SAFETY) * (ce[:, -1:] - ce)) & np.isfinite(cs)
         skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
         k_sorted = ~skip
-        kp = np.zeros_like(k_sorted)
-        np.put_along_axis(kp, order, k_sorted, axis=1)
+        kl = np.zeros_like(k_sorted)
+        np.put_along_axis(kl, order, k_sorted, axis=1)
+        if len(live) == J:
+            kp = kl
+        else:
+            kp = np.zeros(b.shape, dtype=bool)
+            kp[:, live] = kl
         skipped[s:e] = np.where(kp, 0.0, b)
         if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
             top = np.max(np.where(kp, est, 0.0), axis=1, keepdims=True)
