@@ -43,7 +43,9 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _pool(n: int) -> ThreadPoolExecutor:
+def thread_pool(n: int) -> ThreadPoolExecutor:
+    """The shared pool of ``n`` worker threads (ray batches; also GIL-free numpy work that casts
+    no rays itself, such as light culling's per-chunk selection)."""
     with _POOL_LOCK:
         if n not in _POOLS:
             _POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-ray")
@@ -63,7 +65,7 @@ def _run_batches(fn, n_rays: int, threads: int) -> None:
         for a, b in batches:
             fn(a, b)
         return
-    for f in [_pool(threads).submit(fn, a, b) for a, b in batches]:
+    for f in [thread_pool(threads).submit(fn, a, b) for a, b in batches]:
         f.result()  # re-raises a batch's exception
 
 

@@ -166,3 +166,21 @@ def test_draft_roulette_in_a_solve_stays_within_the_sensors_intervals():
     print(f"\npatch pairs {c_off['pairs_evaluated']} -> {c_on['pairs_evaluated']}; max |dE| / combined ci95 "
           f"{np.max(d / both):.2f}, max |dE| / E {np.max(d / g_off.illuminance_lux):.2e}")
     assert np.all(d <= both)
+
+
+def test_culled_evaluations_are_the_same_on_one_thread_and_on_two(monkeypatch):
+    """The culled luminaire calls run side by side, each on its own spawned stream: with a wall
+    casting penumbrae, minor budgets and the roulette, one thread and two give the same bits."""
+    lums, caster, L = _panel_row_with_wall()
+    rng = np.random.default_rng(6)
+    P = 300
+    pts = np.column_stack([rng.uniform(0, L, P), rng.uniform(2.1, 5.0, P), np.full(P, 0.75)])
+    nrm = np.tile([0.0, 0.0, 1.0], (P, 1))
+    out = []
+    for threads in ("1", "2"):
+        monkeypatch.setenv("LUXSIM_THREADS", threads)
+        out.append(direct_illuminance(pts, nrm, lums, caster, np.random.default_rng(3), shadow_rays=64,
+                                      return_stderr=True, light_cull=1e-2, minor_budgets=True, roulette_share=0.25))
+    for a, b in zip(*out):
+        np.testing.assert_array_equal(a, b)
+    assert np.any(out[0][1] > 0)  # penumbrae were sampled

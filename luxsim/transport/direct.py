@@ -166,7 +166,7 @@ def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: li
     report = None
     if light_cull > 0 and len(models) > 1:  # many luminaires: only the pairs that matter
 
-        def evaluate(j: int, idx: np.ndarray, budget_class: int = 0):
+        def evaluate(j: int, idx: np.ndarray, budget_class: int = 0, rng: np.random.Generator = rng):
             kw = {"tolerance": far_field_tolerance} if isinstance(models[j], PhotometricModel) else {}
             rays = n_area
             if budget_class:

@@ -48,12 +48,15 @@ quadrature bound is (the operator ``(I - rho F)^-1 rho`` is positive).  Both tog
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..luminaires import LuminaireModel
+from ..raycast import default_threads, thread_pool
 from ..luminaires.base import DirectResult
 
 __all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary",
@@ -288,6 +291,29 @@ class CullReport:
                           self.roulette_share, self.roulette_pairs, self.roulette_evaluated)
 
 
+def _seed_sequence(rng: np.random.Generator) -> np.random.SeedSequence:
+    """The seed sequence behind ``rng`` (children spawned from it leave rng's stream untouched);
+    for a generator without one, a sequence seeded by one draw of it."""
+    bg = rng.bit_generator
+    seq = getattr(bg, "seed_seq", None) or getattr(bg, "_seed_seq", None)
+    if isinstance(seq, np.random.SeedSequence):
+        return seq
+    return np.random.SeedSequence(rng.integers(0, 2 ** 63, size=4).tolist())
+
+
+_EVAL_POOLS: dict[int, ThreadPoolExecutor] = {}
+_EVAL_LOCK = threading.Lock()
+
+
+def _eval_pool(n: int) -> ThreadPoolExecutor:
+    """Threads running luminaire evaluations side by side (not the ray pool: their shadow rays
+    are cast there, and a ray thread waiting on the ray pool could deadlock it)."""
+    with _EVAL_LOCK:
+        if n not in _EVAL_POOLS:
+            _EVAL_POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-direct")
+        return _EVAL_POOLS[n]
+
+
 #: Budget classes of the kept pairs (``budget_classes=True``): a pair whose estimated unoccluded
 #: value is below ``MINOR_SHARE ** c`` of the receiver's largest is in class ``c`` (at most
 #: ``MINOR_CLASSES``); the caller gives it ``MINOR_SHARE ** c`` of the shadow-ray budget.
@@ -329,10 +355,12 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     points_m, normals : ndarray (P, 3)
         Receivers, world metres, unit normals.
     models : list of LuminaireModel
-    evaluate : callable(j, receiver_index) -> DirectResult
+    evaluate : callable(j, receiver_index[, budget_class][, rng=]) -> DirectResult
         Luminaire j's direct light at the receivers ``receiver_index`` (the caller's own exact /
         bounded evaluation with shadow rays: contour integrals, adaptive penumbrae, the
-        photometric near field); called once or twice per luminaire, each call vectorised.
+        photometric near field); called once or twice per luminaire (per budget class), each
+        call vectorised.  With ``rng`` given here, every call gets ``rng=`` its own generator
+        (spawned from ``rng``'s seed sequence) and the calls run on ``default_threads()`` threads.
     tolerance : float
         Stated relative bound (> 0): the skipped part is <= tolerance x the computed value.
     budget_classes : bool
@@ -348,7 +376,9 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         ``(1 - p) (E / p)^2`` for each evaluated pair, is added to its ``stderr``.  0: every
         kept pair is evaluated.
     rng : numpy.random.Generator, optional
-        Required with ``roulette_share > 0``.
+        The roulette's draws (required with ``roulette_share > 0``) and the seeds of the
+        evaluation calls' own streams; None: ``evaluate`` draws from the caller's stream, one call
+        after another.
 
     Returns
     -------
@@ -385,19 +415,39 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         vE, vS, vB = np.zeros(len(I)), np.zeros(len(I)), np.zeros(len(I))
         vN, vX = np.zeros(len(I), dtype=bool), np.ones(len(I), dtype=bool)
         c_all = cls[I, Jj] if cls is not None else None
+        tasks = []  # (luminaire, budget class or None, positions in I)
         for j in range(J):  # grouped by luminaire: each call vectorised over its receivers
             lo, hi = int(cuts[j]), int(cuts[j + 1])
             if lo == hi or models[j].flux_lm == 0:
                 continue
             if c_all is None:
-                parts = [(np.arange(lo, hi), None)]
+                tasks.append((j, None, np.arange(lo, hi)))
             else:
                 c = c_all[lo:hi]
-                parts = [(lo + np.flatnonzero(c == k), int(k)) for k in np.unique(c)]  # a few budget classes
-            for at, k in parts:
-                res = evaluate(j, I[at]) if k is None else evaluate(j, I[at], k)
-                vE[at], vN[at], vS[at], vX[at], vB[at] = (res.E_lux, res.near_field, res.stderr_lux, res.exact,
-                                                          res.absolute_bound())
+                tasks.extend((j, int(k), lo + np.flatnonzero(c == k)) for k in np.unique(c))  # a few classes
+
+        def one(task, task_rng) -> None:
+            j, k, at = task
+            args = (j, I[at]) if k is None else (j, I[at], k)
+            res = evaluate(*args) if task_rng is None else evaluate(*args, rng=task_rng)
+            vE[at], vN[at], vS[at], vX[at], vB[at] = (res.E_lux, res.near_field, res.stderr_lux, res.exact,
+                                                      res.absolute_bound())
+
+        if rng is None:  # the caller's evaluate draws from its own stream: one call after another
+            for t in tasks:
+                one(t, None)
+        else:
+            # each call gets its own stream, spawned from rng's seed sequence (rng's own stream is
+            # not consumed): the same numbers whatever the number of threads, and the calls run side
+            # by side (each writes its own positions; their rays go to the ray threads)
+            rngs = [np.random.default_rng(c) for c in _seed_sequence(rng).spawn(len(tasks))]
+            threads = default_threads()
+            if threads > 1 and len(tasks) > 1:
+                for f in [_eval_pool(threads).submit(one, t, r) for t, r in zip(tasks, rngs)]:
+                    f.result()
+            else:
+                for t, r in zip(tasks, rngs):
+                    one(t, r)
         if roulette:  # weight 1 / p; the roulette's own variance, estimated without bias: (1 - p) (E / p)^2
             w = weight[I, Jj].astype(np.float64)
             vE, vB = vE * w, vB * w
@@ -412,8 +462,9 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         return len(I)
 
     # pass 1: skip the smallest bounds while their sum <= tol / PASS1_SAFETY x the kept pairs' estimates
-    for s in range(0, P, rows):  # receiver chunks, each vectorised
-        e = min(s + rows, P)
+    def select(s: int, e: int) -> tuple[np.ndarray, np.ndarray]:
+        """One chunk of receivers: bounds, estimates, classes and the first-pass selection (numpy
+        releases the GIL here: chunks run on the ray threads, each writing only its own rows)."""
         b, est = ib.bounds_and_estimates(pts[s:e], nrm[s:e])
         if cls is not None:
             cls[s:e] = budget_class(est)
@@ -437,19 +488,31 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
             kp = np.zeros(b.shape, dtype=bool)
             kp[:, live] = kl
         skipped[s:e] = np.where(kp, 0.0, b)
-        if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
-            top = np.max(np.where(kp, est, 0.0), axis=1, keepdims=True)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
-            minor = kp & (rel < roulette_share) & np.isfinite(est)
-            p = np.clip(rel / roulette_share, 1e-12, 1.0)
-            drawn = np.zeros(kp.shape, dtype=bool)
-            drawn[minor] = rng.random(int(minor.sum())) < p[minor]
-            n_roulette[0] += int(minor.sum())
-            n_roulette[1] += int((minor & drawn).sum())
-            weight[s:e] = np.where(minor & drawn, 1.0 / p, 1.0)
-            kp = kp & (~minor | drawn)
-        keep[s:e] = kp
+        return kp, est
+
+    chunks = [(s, min(s + rows, P)) for s in range(0, P, rows)]
+    threads = default_threads()
+    for w in range(0, len(chunks), threads):  # a window of chunks at a time (bounded memory)
+        window = chunks[w:w + threads]
+        if threads > 1 and len(window) > 1:
+            pool = thread_pool(threads)
+            done = [f.result() for f in [pool.submit(select, s, e) for s, e in window]]
+        else:
+            done = [select(s, e) for s, e in window]
+        for (s, e), (kp, est) in zip(window, done):  # in order: the roulette's draws are the serial ones
+            if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
+                top = np.max(np.where(kp, est, 0.0), axis=1, keepdims=True)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+                minor = kp & (rel < roulette_share) & np.isfinite(est)
+                p = np.clip(rel / roulette_share, 1e-12, 1.0)
+                drawn = np.zeros(kp.shape, dtype=bool)
+                drawn[minor] = rng.random(int(minor.sum())) < p[minor]
+                n_roulette[0] += int(minor.sum())
+                n_roulette[1] += int((minor & drawn).sum())
+                weight[s:e] = np.where(minor & drawn, 1.0 / p, 1.0)
+                kp = kp & (~minor | drawn)
+            keep[s:e] = kp
     dark = np.array([m.flux_lm == 0 for m in models], dtype=bool)
     keep[:, dark] = False
     skipped[:, dark] = 0.0
