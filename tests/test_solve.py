@@ -491,3 +491,21 @@ def test_small_random_systems(n, k, seed, open_, rho_max):
         assert res.converged, res.message
         scale_ref = max(np.abs(ref).max(), 1e-300)
         assert np.abs(res.radiosity - ref).max() <= 1e-7 * scale_ref
+
+
+def test_reciprocity_defect_kept_on_the_matrix_follows_its_data_and_areas():
+    """The defect is kept on F for repeated solves; new data or other areas recompute it."""
+    import scipy.sparse as sp
+    from luxsim.radiosity.krylov import reciprocity_defect
+    from luxsim.radiosity import prepare_problem
+
+    A = np.array([1.0, 2.0])
+    F = sp.csr_array(np.array([[0.0, 0.4], [0.2, 0.0]]))  # A1 F12 = A2 F21 = 0.4: reciprocal
+    rho = np.full((2, 1), 0.5)
+    E0 = np.ones((2, 1))
+    assert reciprocity_defect(prepare_problem(F, rho, E0, A)) == 0.0
+    assert reciprocity_defect(prepare_problem(F, rho, E0, A)) == 0.0  # kept
+    assert reciprocity_defect(prepare_problem(F, rho, E0, np.array([1.0, 1.0]))) == pytest.approx(0.5)
+    assert reciprocity_defect(prepare_problem(F, rho, E0, A)) == 0.0
+    F.data = F.data * np.array([1.0, 2.0])  # F21 = 0.4 now: A2 F21 = 0.8 against A1 F12 = 0.4
+    assert reciprocity_defect(prepare_problem(F, rho, E0, A)) == pytest.approx(0.5)

@@ -69,12 +69,28 @@ def reciprocity_defect(problem: RadiosityProblem) -> float:
     -------
     float
         0 for an exactly reciprocal ``F``.
+
+    Notes
+    -----
+    The value is kept on the matrix (with its data array and the areas it was computed for):
+    one prepared scene solves with the same ``F`` several times (the solution, the bounds carried
+    through the inter-reflection), and the transpose is the costly part (~1 s at 2e5 patches).
     """
+    F = problem.F
+    kept = getattr(F, "_luxsim_reciprocity_defect", None)
+    if kept is not None and kept[0] is F.data and np.array_equal(kept[1], problem.areas):
+        return kept[2]
     G = _weighted(problem)
     if G.nnz == 0:
-        return 0.0
-    D = (G - G.T).tocsr()
-    return float(np.abs(D.data).max() / np.abs(G.data).max()) if D.nnz else 0.0
+        value = 0.0
+    else:
+        D = (G - G.T).tocsr()
+        value = float(np.abs(D.data).max() / np.abs(G.data).max()) if D.nnz else 0.0
+    try:
+        F._luxsim_reciprocity_defect = (F.data, np.array(problem.areas, copy=True), value)
+    except AttributeError:  # a matrix type without attributes: computed every time
+        pass
+    return value
 
 
 def krylov(problem: RadiosityProblem, tol: float, max_iterations: int | None = None,
