@@ -78,8 +78,8 @@ def test_blas_reductions_agree_between_this_process_and_a_worker(client):
     the last bits; the chain's evaluations run with one BLAS thread here as on the workers."""
     from threadpoolctl import threadpool_info
 
-    if max((i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"), default=1) < 2:
-        pytest.skip("this process has one BLAS thread anyway")
+    # (on a machine whose BLAS has one thread anyway the sums agree for that reason; the check stays)
+    assert any(i["user_api"] == "blas" for i in threadpool_info())
     rng = np.random.default_rng(0)
     vs = [rng.standard_normal(n) for n in (20_000, 50_000, 100_000, 200_000) for _ in range(3)]
     here = _dots(vs)
@@ -93,9 +93,9 @@ def _worker_env():
 
 def test_local_cluster_workers_start_without_dasks_malloc_trim_threshold(client):
     """With Dask's MALLOC_TRIM_THRESHOLD_=65536 a worker page-faults on every re-solve (docs/batch.md)."""
-    if _MALLOC_TRIM_AT_IMPORT:  # (a nanny copies its variables into this process's environment too)
-        pytest.skip("set in this process's environment before any cluster started, so inherited by the workers")
-    assert set(client.run(_worker_env).values()) == {(None, "1")}
+    # the workers inherit this process's environment as it was before any cluster started (a nanny
+    # copies its variables into this process too): normally unset; Dask's 65536 must not be added
+    assert set(client.run(_worker_env).values()) == {(_MALLOC_TRIM_AT_IMPORT, "1")}
 
 
 def _stage_and_readings(tmp_path):
