@@ -219,7 +219,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
         sensor_cull_bound_lux=sensor_cull.skipped_bound_lux if sensor_cull is not None else None,
         patch_cull_bound_lux=patch_cull.skipped_bound_lux if patch_cull is not None else None,
-        culling=culling_summary(patch_cull, sensor_cull))
+        culling=culling_summary(patch_cull, sensor_cull, patch_direct.sum(axis=1)))
 
 
 def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",

@@ -122,12 +122,13 @@ def test_roulette_is_unbiased_and_its_stated_error_is_its_noise():
     tol = 1e-3
     base, rep0 = direct_illuminance(pts, nrm, lums, None, np.random.default_rng(0), light_cull=tol, return_culling=True)
     base = base.sum(axis=1)
-    runs, ses, evaluated = [], [], []
+    runs, ses, rvs, evaluated = [], [], [], []
     for seed in range(60):
         E, se, rep = direct_illuminance(pts, nrm, lums, None, np.random.default_rng(100 + seed), light_cull=tol,
                                         roulette_share=0.25, return_stderr=True, return_culling=True)
         runs.append(E.sum(axis=1))
         ses.append(np.sqrt((se ** 2).sum(axis=1)))
+        rvs.append(rep.roulette_variance_lux2)
         evaluated.append(rep.pairs_evaluated)
     runs, ses = np.array(runs), np.array(ses)
     mean, sd = runs.mean(axis=0), runs.std(axis=0, ddof=1)
@@ -140,6 +141,9 @@ def test_roulette_is_unbiased_and_its_stated_error_is_its_noise():
     assert np.mean(evaluated) < 0.5 * rep0.pairs_evaluated
     assert z_mean.max() < 4.5
     assert 0.75 < ratio < 1.3
+    # the report's per-receiver roulette variance (what results.json summarises for patches) is the same
+    ratio_rep = np.median(np.mean(rvs, axis=0) / np.maximum(sd ** 2, 1e-300))
+    assert 0.75 < ratio_rep < 1.3
 
 
 def test_draft_roulette_in_a_solve_stays_within_the_sensors_intervals():
@@ -159,6 +163,7 @@ def test_draft_roulette_in_a_solve_stays_within_the_sensors_intervals():
     assert on.quality["light_roulette"] == 0.125
     c_on, c_off = on.patches["light_culling"]["patches"], off.patches["light_culling"]["patches"]
     assert c_on["roulette_pairs"] > 0 and c_on["pairs_evaluated"] < 0.7 * c_off["pairs_evaluated"]
+    assert c_on["roulette_rel_stderr_max"] > 0 and c_off["roulette_rel_stderr_max"] == 0  # stated in results.json
     g_on, g_off = on.grids[0], off.grids[0]
     np.testing.assert_array_equal(g_on.direct_lux, g_off.direct_lux)
     d = np.abs(g_on.illuminance_lux - g_off.illuminance_lux)

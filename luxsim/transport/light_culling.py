@@ -248,6 +248,9 @@ class CullReport:
         Russian roulette of minor pairs (:func:`culled_direct`), 0 when off.
     roulette_pairs, roulette_evaluated : int
         Minor kept pairs that went through the roulette, and those of them evaluated.
+    roulette_variance_lux2 : ndarray (P,) or None
+        The roulette's estimated variance of each receiver's direct illuminance (summed over
+        luminaires), lx^2 (None without the roulette).
     """
 
     tolerance: float
@@ -261,12 +264,23 @@ class CullReport:
     roulette_share: float = 0.0
     roulette_pairs: int = 0
     roulette_evaluated: int = 0
+    roulette_variance_lux2: np.ndarray | None = None
 
     @property
     def luminaires_per_receiver(self) -> float:
         """Mean number of luminaires evaluated per receiver."""
         n = len(self.n_culled)
         return self.pairs_evaluated / n if n else 0.0
+
+    def roulette_summary(self, E_lux: np.ndarray) -> dict:
+        """The roulette's relative standard error of the receivers' direct illuminance ``E_lux``
+        (P,), median and max over the lit receivers (zeros without the roulette)."""
+        v = self.roulette_variance_lux2
+        lit = np.asarray(E_lux) > 0
+        if v is None or not lit.any():
+            return {"roulette_rel_stderr_median": 0.0, "roulette_rel_stderr_max": 0.0}
+        rel = np.sqrt(v[lit]) / np.asarray(E_lux)[lit]
+        return {"roulette_rel_stderr_median": float(np.median(rel)), "roulette_rel_stderr_max": float(rel.max())}
 
     def to_dict(self) -> dict:
         """Scalars for results.json."""
@@ -286,9 +300,11 @@ class CullReport:
         """
         k = max(int(n_points), 1)
         sk = self.skipped_bound_lux.reshape(-1, k, self.skipped_bound_lux.shape[1]).mean(axis=1)
+        rv = self.roulette_variance_lux2
+        rv = None if rv is None else rv.reshape(-1, k).sum(axis=1) / (k * k)  # variance of the mean of k points
         return CullReport(self.tolerance, sk, self.n_culled, self.n_culled_positive, self.achieved_relative,
                           self.pairs_evaluated, self.pairs_total, self.receivers_second_pass,
-                          self.roulette_share, self.roulette_pairs, self.roulette_evaluated)
+                          self.roulette_share, self.roulette_pairs, self.roulette_evaluated, rv)
 
 
 def _seed_sequence(rng: np.random.Generator) -> np.random.SeedSequence:
@@ -407,6 +423,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         raise ValueError("culled_direct: roulette_share > 0 needs rng")
     weight = np.ones((P, J), dtype=np.float32) if roulette else None  # 1 / p of the kept pairs
     n_roulette = [0, 0]  # minor pairs drawn into the roulette, and those of them evaluated
+    roulette_var = np.zeros(P) if roulette else None  # per receiver, lx^2
 
     def run(I: np.ndarray, Jj: np.ndarray) -> int:
         order = np.lexsort((I, Jj))  # by luminaire, receivers ascending within each
@@ -451,7 +468,9 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         if roulette:  # weight 1 / p; the roulette's own variance, estimated without bias: (1 - p) (E / p)^2
             w = weight[I, Jj].astype(np.float64)
             vE, vB = vE * w, vB * w
-            vS = np.sqrt((vS * w) ** 2 + (1.0 - 1.0 / w) * vE ** 2)
+            rvar = (1.0 - 1.0 / w) * vE ** 2
+            roulette_var[:] += np.bincount(I, weights=rvar, minlength=P)
+            vS = np.sqrt((vS * w) ** 2 + rvar)
             vX &= w == 1.0
         # scatter only what differs from the arrays' defaults (dense P x J arrays, sparse pairs:
         # every page an entry lands on is touched)
@@ -540,16 +559,21 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     achieved = float((S[pos] / Esum[pos]).max()) if pos.any() else 0.0
     culled = ~keep
     report = CullReport(tol, skipped, culled.sum(axis=1), (culled & (skipped > 0)).sum(axis=1), achieved,
-                        evaluated, P * J, len(fail), roulette_share, n_roulette[0], n_roulette[1])
+                        evaluated, P * J, len(fail), roulette_share, n_roulette[0], n_roulette[1], roulette_var)
     return E, near, err, exact, qbound, report
 
 
-def culling_summary(patches: CullReport | None, sensors: CullReport | None) -> dict | None:
-    """What culling did in one prepare, for results.json (None when nothing was culled)."""
+def culling_summary(patches: CullReport | None, sensors: CullReport | None,
+                    patch_direct_lux: np.ndarray | None = None) -> dict | None:
+    """What culling did in one prepare, for results.json (None when nothing was culled); with the
+    patches' direct illuminance (N,) lx, also the roulette's relative standard error of it."""
     if patches is None and sensors is None:
         return None
+    p = patches.to_dict() if patches else None
+    if p is not None and patch_direct_lux is not None:
+        p.update(patches.roulette_summary(patch_direct_lux))
     return {"tolerance": (patches or sensors).tolerance,
             "luminaires_per_patch": patches.luminaires_per_receiver if patches else None,
             "luminaires_per_sensor": sensors.luminaires_per_receiver if sensors else None,
-            "patches": patches.to_dict() if patches else None,
+            "patches": p,
             "sensors": sensors.to_dict() if sensors else None}

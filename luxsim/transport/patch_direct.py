@@ -139,12 +139,21 @@ def _merge_reports(plain, clusters, keep: np.ndarray, cl: np.ndarray, n_patches:
     if plain is not None:
         full[keep] = plain.skipped_bound_lux
     sk = full.reshape(n_patches, k, J).mean(axis=1)
+    rv = None
+    if any(r is not None and r.roulette_variance_lux2 is not None for r in (plain, clusters)):
+        rv_points = np.zeros(n_patches * k)
+        if plain is not None and plain.roulette_variance_lux2 is not None:
+            rv_points[keep] = plain.roulette_variance_lux2
+        rv = rv_points.reshape(n_patches, k).sum(axis=1) / (k * k)
     if clusters is not None:
-        sk[cl] = clusters.mean_over(n_cl).skipped_bound_lux
+        c_mean = clusters.mean_over(n_cl)
+        sk[cl] = c_mean.skipped_bound_lux
+        if rv is not None and c_mean.roulette_variance_lux2 is not None:
+            rv[cl] = c_mean.roulette_variance_lux2
     parts = [r for r in (plain, clusters) if r is not None]
     return CullReport(parts[0].tolerance, sk, np.concatenate([r.n_culled for r in parts]),
                       np.concatenate([r.n_culled_positive for r in parts]),
                       max(r.achieved_relative for r in parts), sum(r.pairs_evaluated for r in parts),
                       sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts),
                       parts[0].roulette_share, sum(r.roulette_pairs for r in parts),
-                      sum(r.roulette_evaluated for r in parts))
+                      sum(r.roulette_evaluated for r in parts), rv)
