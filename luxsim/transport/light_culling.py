@@ -337,6 +337,16 @@ MINOR_SHARE = 0.25
 MINOR_CLASSES = 2
 
 
+def share_of_largest(estimates: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
+    """Each pair's estimate (P, J) over its receiver's largest (of the pairs ``among``, default
+    all), dimensionless; 1 where the receiver's largest is 0."""
+    est = np.asarray(estimates, dtype=np.float64)
+    pool = est if among is None else np.where(among, est, 0.0)
+    top = pool.max(axis=1, keepdims=True) if est.shape[1] else np.zeros((len(est), 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+
+
 def budget_class(estimates: np.ndarray) -> np.ndarray:
     """Shadow-ray budget class (P, J) int8 of each pair from its estimated unoccluded value,
     relative to the receiver's largest: 0 at >= 1/4 of it, 1 at >= 1/16, else 2.
@@ -345,9 +355,7 @@ def budget_class(estimates: np.ndarray) -> np.ndarray:
     the variance-optimal allocation (Neyman) gives each pair rays in proportion to its value;
     the classes quantise that in factors of 4 (docs/direct-light.md, "Light culling")."""
     est = np.asarray(estimates, dtype=np.float64)
-    top = est.max(axis=1, keepdims=True) if est.shape[1] else np.zeros((len(est), 1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+    rel = share_of_largest(est)
     c = np.zeros(est.shape, dtype=np.int8)
     for k in range(1, MINOR_CLASSES + 1):
         c[rel < MINOR_SHARE ** k] = k
@@ -520,9 +528,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
             done = [select(s, e) for s, e in window]
         for (s, e), (kp, est) in zip(window, done):  # in order: the roulette's draws are the serial ones
             if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
-                top = np.max(np.where(kp, est, 0.0), axis=1, keepdims=True)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    rel = np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
+                rel = share_of_largest(est, among=kp)
                 minor = kp & (rel < roulette_share) & np.isfinite(est)
                 p = np.clip(rel / roulette_share, 1e-12, 1.0)
                 drawn = np.zeros(kp.shape, dtype=bool)
