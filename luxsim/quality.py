@@ -173,7 +173,8 @@ def _check_knob(knob: str, value) -> None:
         ok = float(value).is_integer()
     ok = ok and np.isfinite(float(value)) and (value >= lo if lo_incl else value > lo) and (hi is None or value <= hi)
     if not ok:
-        want = (f"an integer >= {lo:g}" if kind == "int" else f"a number > {lo:g}") + (f" and <= {hi:g}" if hi else "")
+        op = ">=" if lo_incl else ">"
+        want = (f"an integer {op} {lo:g}" if kind == "int" else f"a number {op} {lo:g}") + (f" and <= {hi:g}" if hi else "")
         raise InputError(_flag(knob), f"must be {want}, got {value!r}")
 
 

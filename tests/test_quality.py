@@ -35,3 +35,16 @@ def test_good_overrides_pass_and_presets_are_valid():
 def test_name_lists_match_the_registries():
     assert set(SOLVER_NAMES) == set(METHODS) | {"auto"}
     assert set(FORM_FACTOR_METHOD_NAMES) == set(FORM_FACTOR_METHODS)
+
+
+def test_a_knob_out_of_its_domain_names_its_flag_and_the_domain_it_has():
+    """0 is a valid light_cull / light_roulette (off), so the message says >= 0, not > 0."""
+    from luxsim.errors import InputError
+    from luxsim.quality import get_quality
+    with pytest.raises(InputError) as e:
+        get_quality("draft", light_roulette=2.0)
+    assert "--light-roulette" in str(e.value) and ">= 0 and <= 1" in str(e.value)
+    with pytest.raises(InputError) as e:
+        get_quality("draft", tolerance=0.0)
+    assert "> 0 and <= 1" in str(e.value)
+    assert get_quality("draft", light_roulette=0.0).light_roulette == 0.0
