@@ -38,7 +38,11 @@ def add_solve_knobs(p: argparse.ArgumentParser) -> None:
                    "(cluster links instead of the flat matrix: docs/hierarchical.md)")
     p.add_argument("--patch-edge", type=float, default=None, dest="patch_edge_m", help="largest patch edge, m")
     p.add_argument("--rays-per-patch", type=int, default=None, help="form-factor rays per patch")
-    p.add_argument("--gather-rays", type=int, default=None, help="final-gather rays per sensor")
+    p.add_argument("--gather-rays", type=int, default=None,
+                   help="final-gather rays per sensor, at least (see --gather-ray-share)")
+    p.add_argument("--gather-ray-share", type=float, default=None, dest="gather_ray_share",
+                   help="a small grid's gather rays are x4 or x16 while they stay within this share of the "
+                        "form-factor rays (default 1; 0 = exactly --gather-rays)")
     p.add_argument("--tolerance", type=float, default=None, help="solver residual tolerance")
     p.add_argument("--cluster-max-angle", type=float, default=None, dest="cluster_max_angle_deg",
                    help="cluster input triangles much smaller than the patch edge into patches whose "
@@ -90,7 +94,7 @@ def solve_options(args) -> dict:
     return dict(quality=args.quality, seed=args.seed, bands=args.bands, solver=args.solver,
                 patch_edge_m=args.patch_edge_m, rays_per_patch=args.rays_per_patch, gather_rays=args.gather_rays,
                 tolerance=args.tolerance, form_factor_method=args.form_factor_method, mesh_error=args.mesh_error,
-                light_cull=args.light_cull, light_roulette=args.light_roulette,
+                light_cull=args.light_cull, light_roulette=args.light_roulette, gather_ray_share=args.gather_ray_share,
                 target_error=args.target_error, max_time_s=args.max_time_s, target_on=args.target_on,
                 max_memory_bytes=_memory(args.max_memory), texture_lookup=getattr(args, "texture_lookup", "prim"),
                 cluster_max_angle_deg=args.cluster_max_angle_deg)

@@ -17,9 +17,49 @@ from .mesh import Patches
 from .raycast import RayCaster, resolve_hits
 from .sampling import cosine_hemisphere
 
-__all__ = ["GatherResult", "gather_hits", "gather_from_hits", "stratified_stderr"]
+__all__ = ["GatherResult", "gather_hits", "gather_from_hits", "stratified_stderr", "gather_rays_for",
+           "GATHER_MAX_FACTOR"]
 
 _RAY_CHUNK = 1 << 20
+
+#: The most :func:`gather_rays_for` multiplies a preset's gather rays by (two factors of 4).
+GATHER_MAX_FACTOR = 16
+
+
+def gather_rays_for(min_rays: int, n_sensors: int, form_factor_rays: float, share: float) -> int:
+    """Final-gather rays per sensor: the preset's number, raised where the gather is cheap.
+
+    A small grid (an office's 55 sensors) pays next to nothing for more gather rays, while their
+    noise is most of its interval (1024 rays: ~0.8 % of E at the office's sensors).  So the rays
+    are multiplied by 4, then 16 (:data:`GATHER_MAX_FACTOR`; powers of 4 keep the stratified
+    pattern square) as long as the gather's rays in all stay within ``share`` x the form-factor
+    stage's rays: the gather then costs at most about what the form factors cost.  A large grid
+    (36 864 sensors on a 9 216 m^2 floor) keeps the preset's number.  Deterministic: it depends on
+    counts only, never on the noise.
+
+    Parameters
+    ----------
+    min_rays : int
+        The preset's (or ``--gather-rays``) rays per sensor: the minimum.
+    n_sensors : int
+    form_factor_rays : float
+        Rays of the form-factor stage (patches x rays per patch).
+    share : float
+        ``Quality.gather_ray_share``, dimensionless; 0 gives ``min_rays`` exactly.
+
+    Returns
+    -------
+    int
+        ``min_rays`` x 1, 4 or 16.
+    """
+    rays = int(min_rays)
+    if share <= 0 or n_sensors <= 0:
+        return rays
+    budget = float(share) * float(form_factor_rays)
+    factor = 1
+    while factor * 4 <= GATHER_MAX_FACTOR and float(n_sensors) * rays * factor * 4 <= budget:
+        factor *= 4
+    return rays * factor
 
 
 @dataclass

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .gather import gather_rays_for
 from .cluster import cluster_angle_for
 from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
 from .quality import Quality
@@ -154,16 +155,17 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     cull = 10 if getattr(q, "light_cull", 0.0) > 0 else 0
     roulette = 4 if cull and getattr(q, "light_roulette", 0.0) > 0 else 0
     nnz_half = min(N * half, N * N)
+    gather_rays = gather_rays_for(q.gather_rays, S, N * q.rays_per_patch, getattr(q, "gather_ray_share", 0.0))
     b = {
         "mesh": PATCH_BYTES * N,
         "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1),
         "direct": (17 + cull + roulette) * pts * J + (8 + (8 if cull else 0)) * N * J + (17 + cull) * S * J,
         "form_factors": estimate_form_factor_memory(N, q.rays_per_patch) + 2 * (16 * nnz_half + 8 * (N + 1)),
-        "gather": 8 * S * q.gather_rays,
+        "gather": 8 * S * gather_rays,
         "solve": 8 * SOLVER_VECTORS * N * max(1, bands),
     }
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": float(N) * q.rays_per_patch,
-            "sensor_direct": float(S) * J * q.sensor_shadow_rays, "gather": float(S) * q.gather_rays}
+            "sensor_direct": float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
     return MemoryEstimate(N, n_uniform, rays, {k: int(min(v, 2 ** 62)) for k, v in b.items()})
 
 

@@ -27,13 +27,14 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
 from .error_budget import CI95_CONTENTS, CI95_HIERARCHICAL, CI95_WITHOUT_MESH, mesh_error_bound
-from .gather import gather_hits
+from .gather import gather_hits, gather_rays_for
 from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
 from .memory_guard import check_memory
@@ -101,7 +102,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
             max_memory_bytes: int | None = None, texture_lookup: str = "prim",
             cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
-            light_roulette: float | None = None) -> PreparedScene:
+            light_roulette: float | None = None, gather_ray_share: float | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
@@ -120,7 +121,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
                     hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
-                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette)
+                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette,
+                    gather_ray_share=gather_ray_share)
 
     report("read", 0.0)
     scene = load_scene(stage_or_path)
@@ -205,10 +207,13 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     clock.lap("form_factors")
 
     report("gather rays", 0.6)
+    requested = q.gather_rays  # a small grid gets more where they cost little (luxsim.gather.gather_rays_for)
+    q = replace(q, gather_rays=gather_rays_for(requested, len(sensor_pts), patches.n * q.rays_per_patch,
+                                               q.gather_ray_share))
     hits = gather_hits(sensor_pts, sensor_nrm, patches, caster, q.gather_rays, stage_rng(seed, "gather"))
     clock.lap("gather_rays")
     return PreparedScene(
-        scene=scene, quality=q, seed=int(seed), grids=grids, warnings=warnings, spectral=setup,
+        scene=scene, quality=q, gather_rays_requested=int(requested), seed=int(seed), grids=grids, warnings=warnings, spectral=setup,
         weighting=weighting, reflectance_81=reflectance_81, patches=patches, caster=caster, form_factors=ff,
         patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
@@ -235,7 +240,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
           hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
           max_memory_bytes: int | None = None, texture_lookup: str = "prim",
           cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
-          light_roulette: float | None = None) -> Results:
+          light_roulette: float | None = None, gather_ray_share: float | None = None) -> Results:
     """Solve a scene and return illuminance at every calculation grid.
 
     Parameters
@@ -268,7 +273,7 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     patch_edge_m, min_divisions, rays_per_patch, gather_rays, emitter_subdivision, shadow_samples, \
     direct_points_per_patch, solver, tolerance, band_tolerance, adaptive_levels, adaptive_threshold, \
     form_factor_method, hemicube_resolution, sensor_shadow_rays, cluster_max_angle_deg, light_cull, \
-    light_roulette : optional
+    light_roulette, gather_ray_share : optional
         Override the preset's knob of the same name (``None``: keep it); units and meaning in
         :class:`luxsim.quality.Quality`.
     max_memory_bytes : int, optional
@@ -289,7 +294,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                     band_tolerance=band_tolerance, adaptive_levels=adaptive_levels,
                     adaptive_threshold=adaptive_threshold, form_factor_method=form_factor_method,
                     hemicube_resolution=hemicube_resolution, sensor_shadow_rays=sensor_shadow_rays,
-                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette)
+                    cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull, light_roulette=light_roulette,
+                    gather_ray_share=gather_ray_share)
     texture_lookup = check_texture_lookup(texture_lookup)
     scene = load_scene(stage_or_path)
     if target_error is None:
@@ -302,6 +308,11 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
                            q, target_error, max_time_s, report, target_on)
 
 
+def _requested(prep: PreparedScene) -> Quality:
+    """The settings a prepared scene was asked for (its ``quality`` has the gather rays cast)."""
+    return replace(prep.quality, gather_rays=prep.gather_rays_requested or prep.quality.gather_rays)
+
+
 def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: Progress,
                 make_default_grid: bool, mesh_error: bool, max_memory_bytes: int | None = None,
                 texture_lookup: str = "prim", reuse: dict | None = None) -> Results:
@@ -310,8 +321,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     gather rays (:mod:`luxsim.regather`)."""
     last = (reuse or {}).pop("prepared", None)
     last_coarse = None
-    if last is not None and only_gather_changed(last[0].quality, q):
-        prep, last_coarse = with_gather_rays(last[0], q.gather_rays), last[1]
+    if last is not None and only_gather_changed(_requested(last[0]), q):
+        prep, last_coarse = with_gather_rays(last[0], q.gather_rays, q.gather_ray_share), last[1]
     else:
         del last  # free the last step's geometry before preparing anew
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
@@ -329,8 +340,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         if last_coarse is not None:  # its geometry too is reused: only its gather rays are cast again
             coarse = with_gather_rays(last_coarse, q.gather_rays)
         else:
-            coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
-                             patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, max_memory_bytes=max_memory_bytes,
+            coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,  # same gather rays
+                             patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0, max_memory_bytes=max_memory_bytes,
                              texture_lookup=texture_lookup)
         ev_coarse = coarse.evaluate(form_factor_error=True)
         ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
@@ -358,7 +369,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     res = Results(
         luxsim_version=__version__,
         scene=str(scene.source),
-        quality=q.to_dict() | {"patch_edge_used_m": prep.patch_edge_m},
+        quality=q.to_dict() | {"patch_edge_used_m": prep.patch_edge_m, "gather_rays_requested": prep.gather_rays_requested},
         seed=int(seed),
         grids=grids,
         solver={"method": sol.method, "iterations": sol.iterations, "matvecs": sol.matvecs,

@@ -90,6 +90,9 @@ class PreparedScene:
     culling : dict or None
         What culling did (luminaires per receiver, pairs, the achieved relative bound), for
         results.json.
+    gather_rays_requested : int or None
+        The preset's (or ``--gather-rays``) rays per sensor; ``quality.gather_rays`` is the
+        number cast (:func:`luxsim.gather.gather_rays_for`).
     """
 
     scene: Scene
@@ -144,6 +147,7 @@ class PreparedScene:
     sensor_cull_bound_lux: np.ndarray | None = None
     patch_cull_bound_lux: np.ndarray | None = None
     culling: dict | None = None
+    gather_rays_requested: int | None = None
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""

@@ -32,7 +32,13 @@ class Quality:
     rays_per_patch : int
         Form-factor rays per patch.
     gather_rays : int
-        Final-gather rays per sensor.
+        Final-gather rays per sensor: the minimum; see ``gather_ray_share``.
+    gather_ray_share : float
+        Where the gather is cheap (few sensors) its rays are multiplied by 4 or 16 while the
+        gather's rays in all stay within this share of the form-factor stage's rays
+        (:func:`luxsim.gather.gather_rays_for`), dimensionless; 0 keeps ``gather_rays`` exactly.
+        results.json gives the rays used (``quality.gather_rays``) and asked for
+        (``quality.gather_rays_requested``).
     emitter_subdivision : int
         Area emitters are split n per side for direct light (penumbra resolution).
     shadow_samples : int
@@ -96,6 +102,7 @@ class Quality:
     cluster_max_angle_deg: float = 25.0
     light_cull: float = 0.0
     light_roulette: float = 0.0
+    gather_ray_share: float = 1.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -146,6 +153,7 @@ _DOMAINS: dict[str, tuple[str, float, bool, float | None]] = {
     "cluster_max_angle_deg": ("float", 0.0, True, 60.0),
     "light_cull": ("float", 0.0, True, 0.5),
     "light_roulette": ("float", 0.0, True, 1.0),
+    "gather_ray_share": ("float", 0.0, True, None),
 }
 
 

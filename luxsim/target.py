@@ -7,6 +7,7 @@ keeps the time budget and records every step in ``Results.target``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -76,6 +77,8 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
         t0 = time.perf_counter()
         res = solve_once(q)
         took = time.perf_counter() - t0
+        # from here on the gather's rays are the number cast, exactly (a x4 step is then x4 rays)
+        q = dataclasses.replace(q, gather_rays=int(res.quality.get("gather_rays", q.gather_rays)), gather_ray_share=0.0)
         worst, parts, where = worst_of(res.grids)
         met = worst <= target_error
         steps.append({"quality": q.to_dict(), "patches": res.patches["count"], "time_s": round(took, 3),

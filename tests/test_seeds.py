@@ -16,6 +16,7 @@ def _room():
 
 
 def _prep(**knobs):
+    knobs.setdefault("gather_ray_share", 0)  # the gather's rays exactly as asked (not raised by the counts)
     return luxsim.prepare(_room(), quality="draft", seed=11, **knobs)
 
 
