@@ -38,7 +38,12 @@ luxsim row.  Coverage: the share of sensors whose ``|E - E_ref| <= ci95`` (luxsi
 against each reference.
 
 luxsim runs in this process after one warm-up solve, as ``luxsim solve`` does (``mesh_error=True``,
-the Richardson mesh-error estimate included; ``--no-mesh-error``: the solve only), seeds 1..runs;
+the Richardson mesh-error estimate included; ``--no-mesh-error``: the solve only), seeds 1..runs.
+The luminaire schedule's tabular UGR (CIE 190 standard room, :func:`luxsim.glare.tabular_ugr`: a
+property of each photometric file, computed once per file per process and which Radiance has no
+counterpart of) is computed before the timed runs and its time printed on its own line, so every
+preset row times the same work: the sensors' illuminance, its interval and the other engineering
+metrics;
 ``--target-error`` rows (:data:`LUXSIM_TARGETS`) run ``luxsim.solve(target_error=...)``.  Radiance
 runs the export's ``run.sh`` (oconv + rtrace with ``-n procs``); with ``-n 2`` its results are not
 repeatable either (the office at ``-ad 8192 -ab 300``: 0.24 % max, 0.08 % mean between two runs;
@@ -63,6 +68,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import luxsim  # noqa: E402
+import luxsim.glare  # noqa: E402
 from luxsim.examples import example_path  # noqa: E402
 from luxsim.export.radiance import DIRECT_OPTIONS, export_radiance, run_radiance  # noqa: E402
 from scenes import closed_cube  # noqa: E402
@@ -75,6 +81,7 @@ RADIANCE_LADDER = [
     ("ab30", "-ab 30 -ad 1024 -aa 0 -lw 1e-6 -lr 0", True),
     ("ab5 cached", "-ab 5 -ad 512 -aa 0.2 -ar 64 -lw 1e-4", False),  # 70 s on the office: the cache does not pay for 55 points
     ("ab100", "-ab 100 -ad 2048 -aa 0 -lw 1e-7 -lr 0", False),
+    ("ab100 ad4096", "-ab 100 -ad 4096 -aa 0 -lw 1e-7 -lr 0", False),
 ]
 LUXSIM_PRESETS = [("draft", True), ("standard", True), ("high", False)]
 #: (label, --target-error, in --quick?): luxsim.solve(quality="standard", target_error=...), cube scenes only
@@ -182,6 +189,12 @@ def bench_scene(name: str, scene, out: Path, args, log) -> dict:
         rows.append(row("luxsim", "reference", "reference", lux_ref_s, lux_ref))
         rows[-1]["vs_radiance_unsymmetrised"] = errors(lux_ref_raw, rad_ref)
     me = not args.no_mesh_error
+    t0 = time.perf_counter()
+    tables = [luxsim.glare.tabular_ugr(lum) for lum in getattr(scene, "luminaires", [])
+              if lum.distribution is not None and len(lum.triangles_m)]
+    if tables:
+        log(f"   luxsim tabular UGR of the photometric luminaires ({len(tables)}, once per file per process, "
+            f"not in the rows' times): {time.perf_counter() - t0:.2f} s")
     for preset, in_quick in LUXSIM_PRESETS:
         if args.quick and not in_quick:
             continue
@@ -267,6 +280,32 @@ def closed_form_lines(results: list[dict]) -> list[str]:
     return out
 
 
+def equal_error_lines(results: list[dict]) -> list[str]:
+    """Per luxsim row: the cheapest Radiance setting (the reference excluded) whose max and mean
+    error against the Radiance reference are both at most luxsim's, and the time ratio; when no
+    setting reaches it, the ratio to the most accurate one tried is a lower bound (">")."""
+    out = []
+    for res in results:
+        rad = [r for r in res["rows"] if r["code"] == "Radiance" and r["label"] != "R ref" and r["vs_radiance"]]
+        for row in res["rows"]:
+            if row["code"] != "luxsim" or not row["vs_radiance"] or row["label"] == "reference":
+                continue
+            mx, mean = row["vs_radiance"]
+            ok = [r for r in rad if r["vs_radiance"][0] <= mx and r["vs_radiance"][1] <= mean]
+            if ok:
+                r = min(ok, key=lambda r: r["time_s"])
+                out.append(f"{res['scene']}: luxsim {row['label']} ({row['time_s']:.2f} s, max {mx:.2%} / mean {mean:.2%}) "
+                           f"vs Radiance {r['label']} ({r['time_s']:.2f} s, {r['vs_radiance'][0]:.2%} / "
+                           f"{r['vs_radiance'][1]:.2%}), the cheapest at most as far off: {r['time_s'] / row['time_s']:.1f}x")
+            elif rad:
+                r = max(rad, key=lambda r: r["time_s"])
+                out.append(f"{res['scene']}: luxsim {row['label']} ({row['time_s']:.2f} s, max {mx:.2%} / mean {mean:.2%}): "
+                           f"no Radiance setting but the reference is as close; the slowest tried, {r['label']} "
+                           f"({r['time_s']:.2f} s, {r['vs_radiance'][0]:.2%} / {r['vs_radiance'][1]:.2%}), "
+                           f"is > {r['time_s'] / row['time_s']:.1f}x")
+    return out
+
+
 def plot(results: list[dict], path: Path) -> str:
     """One log-log chart (time, max error vs the Radiance reference) per scene, stacked; PNG."""
     try:
@@ -319,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     log(f"\nruns per setting: luxsim {args.runs}, Radiance {args.radiance_runs}; rtrace -n {args.procs}; luxsim: in-process, mesh_error={not args.no_mesh_error}; "
         f"every Radiance setting adds: {DIRECT_OPTIONS}\n")
     log(table(results, args.markdown))
-    for line in closed_form_lines(results):
+    for line in closed_form_lines(results) + equal_error_lines(results):
         log(line)
     (out / "vs_radiance.json").write_text(json.dumps(
         [{**r, "rows": [{k: v for k, v in row.items() if k != "E"} | {"E_lux": np.asarray(row["E"]).tolist()} for row in r["rows"]]}

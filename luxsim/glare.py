@@ -276,6 +276,12 @@ TABULAR_PATCH_EDGE_H = 0.5
 _TABULAR_CACHE: dict = {}  # per process: a photometric file's table is computed once
 TABULAR_RAYS_PER_PATCH = 64
 TABULAR_GATHER_RAYS = 4096
+#: Far-field tolerance of the standard room's direct light to patches (as the scenes' patches).
+#: The bound left is carried through the room's inter-reflection by one more solve and added to the
+#: background's interval (office panel, crosswise: ci95 1.11 -> 1.28 UGR; it was left out before).
+#: At 1e-1 the table costs 2.1 s instead of 3.2 s and moves by 0.004 UGR, but its stated bound
+#: widens the ci95 to 1.90 UGR: not worth it.
+TABULAR_FAR_FIELD_TOLERANCE = 1e-2
 
 #: The standard room of the tabular UGR (CIE 190:2010), in units of H.
 TABULAR_ROOM = {"X_H": 4.0, "Y_H": 8.0, "H_m": 2.0, "spacing_to_height": 1.0,
@@ -307,11 +313,14 @@ def _copies(lum: Luminaire, X: float, Y: float, H: float, S: float, endwise: boo
 
 
 def _room_background(scene: Scene, eye: np.ndarray, view: np.ndarray, edge_m: float, seed: int
-                     ) -> tuple[float, float]:
-    """Inter-reflected illuminance at the eye of the empty standard room, and its standard error, lx.
+                     ) -> tuple[float, float, float]:
+    """Inter-reflected illuminance at the eye of the empty standard room, its standard error and
+    the bound of its quadrature error, lx.
 
     A lean solve (the room is an empty box: unoccluded direct light, Monte Carlo form factors made
-    reciprocal and closed, Krylov): mesh, direct light on the patches, form factors, radiosity,
+    reciprocal and closed, Krylov): mesh, direct light on the patches (far-field tolerance
+    :data:`TABULAR_FAR_FIELD_TOLERANCE`; its bound solved for as a source of its own, which bounds
+    what it does to the eye since the transport is linear and positive), form factors, radiosity,
     final gather at the eye facing the view.
     """
     from .gather import gather_from_hits, gather_hits
@@ -322,15 +331,20 @@ def _room_background(scene: Scene, eye: np.ndarray, view: np.ndarray, edge_m: fl
     from .transport.patch_direct import patch_direct_illuminance
     patches = mesh_scene(scene, edge_m)
     caster = RayCaster(patches.ray_triangles())
-    E0 = patch_direct_illuminance(patches, scene.luminaires, None, stage_rng(seed, "patch_direct"), 1, 2, 1)
-    E0 = E0.sum(axis=1, keepdims=True)
+    E0, bound = patch_direct_illuminance(patches, scene.luminaires, None, stage_rng(seed, "patch_direct"), 1, 2, 1,
+                                         far_field_tolerance=TABULAR_FAR_FIELD_TOLERANCE, return_bound=True)
+    E0, bound = E0.sum(axis=1, keepdims=True), bound.sum(axis=1, keepdims=True)
     ff = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=TABULAR_RAYS_PER_PATCH,
                               rng=stage_rng(seed, "form_factors_a"), closed=True, near_field=False)
     rho = np.array([m.reflectance for m in scene.materials])[patches.material_index][:, None]
     sol = solve_radiosity(ff.matrix, rho, E0, patches.areas_m2, method="krylov", tol=1e-6)
     hits = gather_hits(eye, view, patches, caster, TABULAR_GATHER_RAYS, stage_rng(seed, "gather"))
     g = gather_from_hits(hits, sol.radiosity)
-    return float(g.illuminance_lux.sum()), float(g.stderr_total_lux[0])
+    b = 0.0
+    if bound.any():
+        b = float(gather_from_hits(hits, solve_radiosity(ff.matrix, rho, bound, patches.areas_m2, method="krylov",
+                                                         tol=1e-6).radiosity).illuminance_lux.sum())
+    return float(g.illuminance_lux.sum()), float(g.stderr_total_lux[0]), b
 
 
 def tabular_ugr(lum: Luminaire, seed: int = 0) -> dict | None:
@@ -341,6 +355,9 @@ def tabular_ugr(lum: Luminaire, seed: int = 0) -> dict | None:
     lum : Luminaire
         A luminaire with a photometric web and a luminous opening (others: None).
     seed : int
+        The room solve's seed.  The table is a property of the photometric file, so a solve
+        asks for it with the default seed whatever its own: every seed of a scene quotes the same
+        table, and a process computes it once per file.
 
     Returns
     -------
@@ -366,10 +383,10 @@ def tabular_ugr(lum: Luminaire, seed: int = 0) -> dict | None:
         lums = _copies(lum, X, Y, H, S, endwise)
         scene = Scene(_room_surfaces(X, Y, H), mats, lums, [], source=f"CIE 190 standard room for {lum.path}",
                       closed=True)
-        (E2, s2), (E1, s1) = (_room_background(scene, eye, view, e * H, seed)
-                              for e in (TABULAR_PATCH_EDGE_H, 0.5 * TABULAR_PATCH_EDGE_H))  # Richardson pair
+        (E2, s2, b2), (E1, s1, b1) = (_room_background(scene, eye, view, e * H, seed)
+                                      for e in (TABULAR_PATCH_EDGE_H, 0.5 * TABULAR_PATCH_EDGE_H))  # Richardson pair
         E_ind = 2.0 * E1 - E2  # order-1 Richardson extrapolation to patch edge 0
-        ci = 1.96 * float(np.hypot(2 * s1, s2)) + abs(E1 - E2)
+        ci = 1.96 * float(np.hypot(2 * s1, s2)) + abs(E1 - E2) + 2.0 * b1 + b2
         t = glare_terms(eye, view, np.array([0.0, 0.0, 1.0]), lums, None)
         sel = t["in_field"][0]
         ugr, uci = _ugr_with_interval(E_ind / np.pi, ci / np.pi, t["luminance_cd_m2"][0, sel],

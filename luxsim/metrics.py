@@ -39,7 +39,7 @@ def luminaire_schedule(prep: PreparedScene, mf: np.ndarray, tabular: bool = True
             rows[key] = {"path": lum.path, "paths": [], "count": 0, "lumens": float(lum.flux_lm), "file": src,
                          "kind": lum.kind, "cct_K": float(cct[j]) if np.isfinite(cct[j]) else None,
                          "maintenance_factor": float(mf[j]),
-                         "tabular_ugr": tabular_ugr(lum, prep.seed) if tabular else None}
+                         "tabular_ugr": tabular_ugr(lum) if tabular else None}  # a property of the file: one seed
         rows[key]["count"] += 1
         rows[key]["paths"].append(lum.path)
     return list(rows.values())
