@@ -283,7 +283,8 @@ def closed_form_lines(results: list[dict]) -> list[str]:
 def equal_error_lines(results: list[dict]) -> list[str]:
     """Per luxsim row: the cheapest Radiance setting (the reference excluded) whose max and mean
     error against the Radiance reference are both at most luxsim's, and the time ratio; when no
-    setting reaches it, the ratio to the most accurate one tried is a lower bound (">")."""
+    setting reaches it, the ratio to the most accurate one tried (least max error) is a lower
+    bound (">")."""
     out = []
     for res in results:
         rad = [r for r in res["rows"] if r["code"] == "Radiance" and r["label"] != "R ref" and r["vs_radiance"]]
@@ -298,9 +299,9 @@ def equal_error_lines(results: list[dict]) -> list[str]:
                            f"vs Radiance {r['label']} ({r['time_s']:.2f} s, {r['vs_radiance'][0]:.2%} / "
                            f"{r['vs_radiance'][1]:.2%}), the cheapest at most as far off: {r['time_s'] / row['time_s']:.1f}x")
             elif rad:
-                r = max(rad, key=lambda r: r["time_s"])
+                r = min(rad, key=lambda r: r["vs_radiance"][0])
                 out.append(f"{res['scene']}: luxsim {row['label']} ({row['time_s']:.2f} s, max {mx:.2%} / mean {mean:.2%}): "
-                           f"no Radiance setting but the reference is as close; the slowest tried, {r['label']} "
+                           f"no Radiance setting but the reference is as close; the most accurate tried, {r['label']} "
                            f"({r['time_s']:.2f} s, {r['vs_radiance'][0]:.2%} / {r['vs_radiance'][1]:.2%}), "
                            f"is > {r['time_s'] / row['time_s']:.1f}x")
     return out
