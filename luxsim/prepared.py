@@ -201,9 +201,10 @@ class PreparedScene:
         ff_sigma = None
         if form_factor_error and self.form_factor_halves:
             E_half = []
+            warm = {"initial": sol.radiosity} if sol.method == "krylov" else {}  # the mean's solution is close
             for half in self.form_factor_halves:
-                s_h = solve_radiosity(half.matrix, rho, E0, self.patches.areas_m2, method=solver or q.solver,
-                                      tol=q.tolerance if tol is None else tol)
+                s_h = solve_radiosity(half.matrix, rho, E0, self.patches.areas_m2, method=sol.method,
+                                      tol=q.tolerance if tol is None else tol, **warm)
                 E_half.append(gather_from_hits(self.gather_hits, s_h.radiosity).illuminance_lux.sum(axis=1))
             ff_sigma = pooled_half_sigma(E_half[0], E_half[1], gat.illuminance_lux.sum(axis=1),
                                          [g.n_points for g in self.grids])

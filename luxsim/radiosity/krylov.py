@@ -94,7 +94,8 @@ def reciprocity_defect(problem: RadiosityProblem) -> float:
 
 
 def krylov(problem: RadiosityProblem, tol: float, max_iterations: int | None = None,
-           callback: Callback | None = None, *, solver: str | None = None) -> SolveOutcome:
+           callback: Callback | None = None, *, solver: str | None = None,
+           initial: np.ndarray | None = None) -> SolveOutcome:
     """Krylov solve: block Jacobi-preconditioned CG (reciprocal ``F``) or per-band GMRES.
 
     Parameters
@@ -111,6 +112,10 @@ def krylov(problem: RadiosityProblem, tol: float, max_iterations: int | None = N
         each band's solve).
     solver : {"cg", "gmres"}, optional
         Force the inner solver; default CG if ``F`` is reciprocal within :data:`SYMMETRY_TOL`.
+    initial : ndarray (N, K), optional
+        Starting radiosity, lm/m^2 (default rho E0).  A nearby solution -- the mean form
+        factors' when solving with one half-ray estimate -- saves iterations; the stopping rule
+        (the residual recomputed from scratch) is the same, so the result meets the same tolerance.
 
     Returns
     -------
@@ -129,17 +134,27 @@ def krylov(problem: RadiosityProblem, tol: float, max_iterations: int | None = N
     if solver is None:
         solver = "cg" if defect <= SYMMETRY_TOL else "gmres"
     if solver == "cg":
-        out = _block_pcg(problem, tol, cap, callback)
+        out = _block_pcg(problem, tol, cap, callback, initial)
     elif solver == "gmres":
-        out = _gmres(problem, tol, cap, callback)
+        out = _gmres(problem, tol, cap, callback, initial)
     else:
         raise ValueError(f"solver must be 'cg' or 'gmres', got {solver!r}")
     out.extras["reciprocity_defect"] = defect
     return out
 
 
+def _start(problem: RadiosityProblem, initial: np.ndarray | None) -> np.ndarray:
+    """The starting radiosity: ``initial`` (its shape checked) or rho E0, as a new array."""
+    if initial is None:
+        return problem.rho_E0.copy()
+    X = np.array(initial, dtype=np.float64).reshape(problem.rho_E0.shape)
+    if not np.isfinite(X).all():
+        raise ValueError("initial radiosity must be finite")
+    return X
+
+
 def _block_pcg(problem: RadiosityProblem, tol: float, cap: int,
-               callback: Callback | None) -> SolveOutcome:
+               callback: Callback | None, initial: np.ndarray | None = None) -> SolveOutcome:
     A = problem.areas[:, None]
     rho = problem.rho
     G = _weighted(problem)
@@ -155,7 +170,7 @@ def _block_pcg(problem: RadiosityProblem, tol: float, cap: int,
         return dvec[:, c] * X - Pm * (Gs @ (Pm * X))
 
     mon = Monitor(callback)
-    X = problem.rho_E0.copy()
+    X = _start(problem, initial)
     band_den = problem.band_denominators
     live = band_den > 0.0                              # bands with nothing to solve stay 0
     X[:, ~live] = 0.0
@@ -220,11 +235,11 @@ def _block_pcg(problem: RadiosityProblem, tol: float, cap: int,
 
 
 def _gmres(problem: RadiosityProblem, tol: float, cap: int,
-           callback: Callback | None) -> SolveOutcome:
+           callback: Callback | None, initial: np.ndarray | None = None) -> SolveOutcome:
     n, K = problem.n_patches, problem.n_bands
     F = problem.F
     mon = Monitor(callback)
-    X = problem.rho_E0.copy()
+    X = _start(problem, initial)
     r_true, res = problem.residual(X)
     mon(0, res, X)
     scale = float(problem.areas.max()) * math.sqrt(max(n, 1))
