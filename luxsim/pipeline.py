@@ -264,7 +264,9 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
         Relative 95 % half-width wanted at every sensor (e.g. 0.002).  luxsim starts from
         ``quality`` and refines -- gather rays, form-factor rays, shadow rays, patch size, band
         tolerance -- where the widest interval says it pays (:func:`luxsim.quality.refine_quality`),
-        until every sensor meets the target or ``max_time_s`` would be exceeded.
+        until every sensor meets the target or ``max_time_s`` would be exceeded.  The gather
+        starts from the preset's rays (``gather_ray_share`` 0 unless given): the plan's cost
+        weighting decides how many more to cast.
         ``Results.target`` records each step.
     max_time_s : float, optional
         Wall-time budget of the refinement, s.
@@ -301,6 +303,8 @@ def solve(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qual
     if target_error is None:
         return _solve_once(scene, q, seed, bands, report, make_default_grid, mesh_error, max_memory_bytes,
                            texture_lookup)
+    if gather_ray_share is None:  # --target-error: its cost-weighted plan sets the gather rays, from the preset's
+        q = replace(q, gather_ray_share=0.0)
     reuse: dict = {}  # the last step's prepared scenes, kept for a step that changes the gather rays only
     return solve_to_target(lambda qq: _solve_once(scene, qq, seed, bands, lambda stage, frac: None,
                                                    make_default_grid, mesh_error, max_memory_bytes, texture_lookup,

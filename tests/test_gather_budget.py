@@ -62,3 +62,13 @@ def test_a_small_grid_casts_more_rays_and_its_gather_noise_shrinks():
     assert 0.35 <= ratio <= 0.7
     z = np.abs(ga.illuminance_lux - gb.illuminance_lux) / np.hypot(ga.ci95_lux, gb.ci95_lux)
     assert z.max() <= 1.0, z.max()
+
+
+def test_target_error_starts_from_the_presets_gather_rays():
+    """Under --target-error the refinement's cost weighting decides the gather rays, so its first
+    step casts the preset's number (256 at draft), not the small-grid rule's x4."""
+    res = luxsim.solve(OFFICE, quality="draft", seed=5, target_error=0.2, mesh_error=False)
+    first = res.target["steps"][0]["quality"]
+    assert first["gather_rays"] == 256 and first["gather_ray_share"] == 0.0
+    forced = luxsim.solve(OFFICE, quality="draft", seed=5, target_error=0.2, mesh_error=False, gather_ray_share=1.0)
+    assert forced.target["steps"][0]["quality"]["gather_rays"] == 1024
