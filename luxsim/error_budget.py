@@ -29,8 +29,9 @@ Every sensor's ``ci95_lux`` is
   proxy error, :attr:`luxsim.spectral.BandSet.proxy_error`, times the inter-reflected
   illuminance; 0 when one band is exact); the discretisation (patch-size) error of the
   inter-reflected light, estimated by Richardson from a second solve on a mesh of twice the
-  patch edge (:func:`mesh_error_bound`; ``luxsim.solve(mesh_error=False)`` leaves it out and
-  the note says so); the quadrature of photometric luminaires over their luminous opening
+  patch edge, checked by a third on four times the edge (where the two steps disagree in sign
+  the larger is taken: :func:`mesh_error_bound`; ``luxsim.solve(mesh_error=False)`` leaves it
+  out and the note says so); the quadrature of photometric luminaires over their luminous opening
   (:func:`luxsim.luminaires.photometric.quadrature_bound`: the far-field rule where its
   bound is within the tolerance, 1e-3 at sensors, else the opening integrated piecewise until
   it is), at the sensors (``ci95_direct_bound_lux``) and, carried through the
@@ -77,7 +78,8 @@ CI95_CONTENTS = (
     "solves, relative error pooled per grid) + shadow-ray variance of the direct light where a penumbra "
     "was sampled (per sensor: direct_sampled_luminaires)) + the estimated "
     "patch-size (discretisation) error of the inter-reflected light (Richardson from a second solve "
-    "on a mesh of twice the patch edge, order 1) + the band-averaging bound (spectral proxy error x "
+    "on a mesh of twice the patch edge, order 1; where a third on four times the edge shows the error "
+    "not yet converging, the larger step) + the band-averaging bound (spectral proxy error x "
     "inter-reflected) + the bound of the photometric openings' quadrature (far-field rule or opening "
     "integrated piecewise; at the sensors: ci95_direct_bound_lux, through the inter-reflection: "
     "ci95_reflected_bound_lux) + with --texture-lookup patch, the estimated per-patch texture-lookup "
@@ -97,7 +99,8 @@ CI95_HIERARCHICAL = (
 
 CI95_WITHOUT_MESH = CI95_CONTENTS.replace(
     " + the estimated patch-size (discretisation) error of the inter-reflected light (Richardson from "
-    "a second solve on a mesh of twice the patch edge, order 1)", "").replace(
+    "a second solve on a mesh of twice the patch edge, order 1; where a third on four times the edge "
+    "shows the error not yet converging, the larger step)", "").replace(
     "NOT included: ", "NOT included: the patch-size (discretisation) error (mesh_error=False), ")
 
 
@@ -147,10 +150,17 @@ def combined_sigma(*sigmas_lux: np.ndarray | None) -> np.ndarray:
 MESH_ORDER = 1
 
 
-def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: int = MESH_ORDER) -> np.ndarray:
+def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: int = MESH_ORDER,
+                     E_coarser_lux: np.ndarray | None = None) -> np.ndarray:
     """Discretisation (patch-size) error of the inter-reflected illuminance, by Richardson.
 
     With E(h) = E + C h^p, two meshes of edge h and 2h give E(h) - E = (E(h) - E(2h)) / (2^p - 1).
+    That assumes the error shrinks monotonically with h.  Where shadow and object edges do not
+    line up with the patch grid it may not (docs/architecture.md, "Known gap in the interval"), so
+    with a third mesh of edge 4h (``E_coarser_lux``) a sensor whose two differences
+    d1 = E(h) - E(2h) and d2 = E(2h) - E(4h) disagree in sign -- not yet converging -- gets the
+    larger of |d1| and |d2| instead (the Cornell box's floor_centre at high: d1 = -0.25 %,
+    d2 = +0.66 % of E, actual error -0.54 %).  Where they agree, the estimate is the two-mesh one.
     The difference also carries both runs' Monte Carlo noise (the gather rays share their stream,
     the form-factor rays do not); it is kept in the estimate, which makes it conservative -- on the
     Cornell box, removing the noise part (1.96 sigma of the difference) lowered the coverage at
@@ -162,13 +172,20 @@ def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: in
         Inter-reflected illuminance on the mesh used (edge h) and on one of edge 2h, lx.
     order : int
         Assumed convergence order p.
+    E_coarser_lux : ndarray (S,), optional
+        The same on a mesh of edge 4h.
 
     Returns
     -------
     ndarray (S,)
         The bound, lx (>= 0).
     """
-    return np.abs(np.asarray(E_fine_lux) - np.asarray(E_coarse_lux)) / (2.0 ** order - 1.0)
+    d1 = np.asarray(E_fine_lux, dtype=np.float64) - np.asarray(E_coarse_lux, dtype=np.float64)
+    bound = np.abs(d1) / (2.0 ** order - 1.0)
+    if E_coarser_lux is None:
+        return bound
+    d2 = np.asarray(E_coarse_lux, dtype=np.float64) - np.asarray(E_coarser_lux, dtype=np.float64)
+    return np.where(d1 * d2 < 0.0, np.maximum(np.abs(d1), np.abs(d2)), bound)
 
 
 def ci95_half_width(sigma_lux: np.ndarray, *bounds_lux: np.ndarray | None) -> np.ndarray:

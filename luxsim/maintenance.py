@@ -69,7 +69,8 @@ def _scaled(ev: Evaluation, c: float) -> Evaluation:
 
 
 def maintained_evaluation(prep: PreparedScene, ev: Evaluation, mf: np.ndarray,
-                          coarse: tuple[PreparedScene, Evaluation] | None = None
+                          coarse: tuple[PreparedScene, Evaluation] | None = None,
+                          coarser: PreparedScene | None = None
                           ) -> tuple[Evaluation, np.ndarray, np.ndarray | None]:
     """The maintained evaluation, the maintained patch radiosity and the coarse mesh's one.
 
@@ -81,6 +82,8 @@ def maintained_evaluation(prep: PreparedScene, ev: Evaluation, mf: np.ndarray,
         Effective maintenance factors.
     coarse : (PreparedScene, Evaluation), optional
         The mesh-error companion (edge 2h) and its evaluation, when the mesh error was estimated.
+    coarser : PreparedScene, optional
+        The third mesh (edge 4h) of that estimate (:func:`luxsim.error_budget.mesh_error_bound`).
 
     Returns
     -------
@@ -105,7 +108,8 @@ def maintained_evaluation(prep: PreparedScene, ev: Evaluation, mf: np.ndarray,
     if coarse is not None:
         cp, _ = coarse
         cev_m = cp.evaluate(flux_scale=mf)
+        E_4h = None if coarser is None else coarser.evaluate(flux_scale=mf).gather.illuminance_lux.sum(axis=1)
         ev_m.mesh_bound_lux = mesh_error_bound(ev_m.gather.illuminance_lux.sum(axis=1),
-                                               cev_m.gather.illuminance_lux.sum(axis=1))
+                                               cev_m.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
         inc_c = (cev_m.E0 + cp.form_factors.matrix @ cev_m.solution.radiosity).sum(axis=1)
     return ev_m, ev_m.solution.radiosity, inc_c

@@ -84,7 +84,7 @@ def _cylindrical(prep: PreparedScene, grid, gres, radiosity_m: np.ndarray, mf: n
 
 
 def engineering_metrics(prep: PreparedScene, ev: Evaluation, grids_all: list, coarse: tuple | None,
-                        tabular: bool = True) -> tuple[list, dict]:
+                        tabular: bool = True, coarser: PreparedScene | None = None) -> tuple[list, dict]:
     """Maintained values, verdicts, UGR, cylindrical illuminance, walls and ceiling.
 
     Parameters
@@ -95,7 +95,9 @@ def engineering_metrics(prep: PreparedScene, ev: Evaluation, grids_all: list, co
         :func:`luxsim.results.grid_results` of every solved grid, observers' eyes included, in the
         order of ``prep.grids``.
     coarse : (PreparedScene, Evaluation) or None
-        The mesh-error companion.
+        The mesh-error companion (edge 2h).
+    coarser : PreparedScene or None
+        The mesh-error estimate's third mesh (edge 4h).
     tabular : bool
         Compute the tabular UGR (CIE 190 standard room) of each photometric file.
 
@@ -108,7 +110,7 @@ def engineering_metrics(prep: PreparedScene, ev: Evaluation, grids_all: list, co
     """
     scene = prep.scene
     mf, mf_summary, mf_source = maintenance_factors(scene)
-    ev_m, radiosity_m, coarse_inc_m = maintained_evaluation(prep, ev, mf, coarse)
+    ev_m, radiosity_m, coarse_inc_m = maintained_evaluation(prep, ev, mf, coarse, coarser)
     maint = grid_results(prep.grids, ev_m, prep.spectral, prep.near_field, [l.path for l in scene.luminaires]) \
         if ev_m is not ev else grids_all
     grids, observers = [], []

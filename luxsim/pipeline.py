@@ -326,7 +326,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     last = (reuse or {}).pop("prepared", None)
     last_coarse = None
     if last is not None and only_gather_changed(_requested(last[0]), q):
-        prep, last_coarse = with_gather_rays(last[0], q.gather_rays, q.gather_ray_share), last[1]
+        prep, last_coarse = with_gather_rays(last[0], q.gather_rays, q.gather_ray_share), last[1]  # (2h, 4h)
     else:
         del last  # free the last step's geometry before preparing anew
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
@@ -339,26 +339,30 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     sol = ev.solution
     clock.lap("solve")
     coarse_pair = None
+    coarse_preps = None
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
-        if last_coarse is not None:  # its geometry too is reused: only its gather rays are cast again
-            coarse = with_gather_rays(last_coarse, q.gather_rays)
-        else:
-            coarse = prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,  # same gather rays
-                             patch_edge_m=2.0 * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0, max_memory_bytes=max_memory_bytes,
-                             texture_lookup=texture_lookup)
-        ev_coarse = coarse.evaluate(form_factor_error=True)
+        if last_coarse is not None:  # their geometry too is reused: only their gather rays are cast again
+            coarse_preps = tuple(with_gather_rays(c, q.gather_rays) for c in last_coarse)
+        else:  # meshes of 2h and 4h (the 4h one costs ~1/16), with the fine mesh's gather rays
+            coarse_preps = tuple(prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
+                                         patch_edge_m=k * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0,
+                                         max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
+                                 for k in (2.0, 4.0))
+        ev_coarse = coarse_preps[0].evaluate(form_factor_error=True)
+        E_4h = coarse_preps[1].evaluate().gather.illuminance_lux.sum(axis=1)
         ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
-                                             ev_coarse.gather.illuminance_lux.sum(axis=1))
-        coarse_pair = (coarse, ev_coarse)
+                                             ev_coarse.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
+        coarse_pair = (coarse_preps[0], ev_coarse)
         clock.lap("mesh_error")
     if reuse is not None:
-        reuse["prepared"] = (prep, coarse_pair[0] if coarse_pair else None)
+        reuse["prepared"] = (prep, coarse_preps)
 
     grids = grid_results(prep.grids, ev, setup, prep.near_field, [l.path for l in scene.luminaires],
                          prep.sensor_direct_exact, prep.sensor_cull_bound_lux)
     report("engineering metrics", 0.97)
-    grids, engineering = engineering_metrics(prep, ev, grids, coarse_pair)  # docs/engineering-metrics.md
+    grids, engineering = engineering_metrics(prep, ev, grids, coarse_pair,  # docs/engineering-metrics.md
+                                             coarser=coarse_preps[1] if coarse_preps else None)
     clock.lap("engineering")
     report("done", 1.0)
     incident = ev.E0 + ff.matrix @ sol.radiosity
@@ -391,8 +395,10 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                "form_factor_escape_fraction": ff.escape_fraction,
                "ci95_note": (CI95_CONTENTS if ev.mesh_bound_lux is not None else CI95_WITHOUT_MESH)
                + (CI95_HIERARCHICAL if prep.hierarchy is not None else ""),
-               "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative)",
-                              "coarse_patch_edge_m": 2.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
+               "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative); "
+                                        "where E(h) - E(2h) and E(2h) - E(4h) disagree in sign, the larger of the two",
+                              "coarse_patch_edge_m": 2.0 * prep.patch_edge_m,
+                              "coarser_patch_edge_m": 4.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
                else None},
         luminaires=[{"path": l.path, "kind": l.kind, "flux_lm": l.flux_lm, "position_m": l.position_m.tolist()}
                     for l in scene.luminaires],

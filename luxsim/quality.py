@@ -293,7 +293,8 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     (``c_p`` the time the part's knob cost in the run just made, :func:`part_costs`; rays and
     patches grow as 1 / k^2): Lagrange gives ``k_p = mu (c_p / v_p)^(1/3)``, so a cheap part (a
     few gather rays) is shrunk more than an expensive one (the mesh).  Parts under 5 % of the
-    whole, and the unrefined bounds, keep their size.  Ray counts x (1 / k)^2 (a power of 4, at
+    whole, and the unrefined bounds, keep their size (unless they alone exceed the budget: then
+    every part is refined).  Ray counts x (1 / k)^2 (a power of 4, at
     most ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance and light_cull x k;
     a part with k > 0.9 is left alone.  Without ``costs_s`` every part costs the same.
 
@@ -334,7 +335,11 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
         return replace(q, gather_rays=value), {"gather_rays": (float(q.gather_rays), float(value))}
     budget = 0.8 * target_rel - sum(parts_rel.get(p, 0.0) for p in UNREFINED_BOUNDS)
     active = {p: float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if parts_rel.get(p, 0.0) >= 0.05 * total}
-    budget -= sum(float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if p not in active)
+    rest = budget - sum(float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if p not in active)
+    if rest <= 0:  # the small parts alone exceed the budget (a very small target): refine them too
+        active = {p: float(parts_rel.get(p, 0.0)) for p in CI95_PARTS if parts_rel.get(p, 0.0) > 0}
+        rest = budget
+    budget = rest
     if budget <= 0 or not active:
         return q, {}
     cost = {p: max(float((costs_s or {}).get(p, 1.0)), 1e-9) for p in active}

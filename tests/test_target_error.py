@@ -109,3 +109,13 @@ def test_gather_only_step_counts_the_gather_noise_inside_the_mesh_part():
     assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)}
     q3, ch = refine_quality(q, parts | {"mesh": 0.0025}, 0.002, 0.25)  # sqrt(2.5^2 - 1.58^2) = 1.94 > 1.6
     assert "patch_edge_m" in ch
+
+
+def test_small_parts_that_alone_exceed_a_tiny_target_are_refined_too():
+    """Parts under 5 % of the interval keep their size and their share of the budget -- unless they
+    alone exceed it (target 1e-4 against a 0.07 % remainder): then every part is refined, rather than
+    stopping with "nothing left to refine"."""
+    q = PRESETS["draft"]
+    q2, ch = refine_quality(q, {"gather": 0.0004, "band": 0.0003, "mesh": 0.02}, 1e-4, 0.5)
+    assert {"patch_edge_m", "gather_rays", "band_tolerance"} <= set(ch), ch
+    assert q2.patch_edge_m < q.patch_edge_m and q2.gather_rays > q.gather_rays

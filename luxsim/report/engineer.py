@@ -370,8 +370,10 @@ def _accuracy(res: dict) -> str:
                      f"(ray-counted escape; a check of the whole solve, not part of the intervals).</li>")
     mesh = err.get("mesh_error")
     if mesh:
-        items.append(f"<li><b>Patch-size error.</b> {_e(mesh.get('method', ''))}, coarse mesh edge "
-                     f"{_f(mesh.get('coarse_patch_edge_m'), 2)} m.</li>")
+        coarser = mesh.get("coarser_patch_edge_m")
+        items.append(f"<li><b>Patch-size error.</b> {_e(mesh.get('method', ''))}, coarse mesh edges "
+                     f"{_f(mesh.get('coarse_patch_edge_m'), 2)}" + (f" and {_f(coarser, 2)}" if coarser else "")
+                     + " m.</li>")
     t = res.get("target")
     if t:
         items.append(f"<li><b>Target accuracy.</b> {100 * float(t.get('target_error_rel', 0)):.2f} % requested, "
