@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import luxsim
-from luxsim.error_budget import CI95_CONTENTS
+from luxsim.error_budget import CI95_CONTENTS, CI95_WITHOUT_MESH
 from luxsim.luminaires.photometric import FAR_FIELD_TOLERANCE
 from luxsim.photometry import read_photometry
 from luxsim.scene import Luminaire, Surfaces
@@ -80,10 +80,9 @@ def test_results_say_what_was_exact_sampled_and_bounded():
     noise = np.sqrt(e["ci95_gather_lux"] ** 2 + e["ci95_form_factor_lux"] ** 2 + e["ci95_shadow_lux"] ** 2)
     bounds = e["ci95_mesh_lux"] + e["ci95_band_lux"] + e["ci95_direct_bound_lux"] + e["ci95_reflected_bound_lux"]
     np.testing.assert_allclose(g.ci95_lux, noise + bounds, rtol=1e-12)
-    assert d["error"]["ci95_note"] == CI95_CONTENTS.replace(
-        " + the estimated patch-size (discretisation) error of the inter-reflected light (Richardson from "
-        "a second solve on a mesh of twice the patch edge, order 1)", "").replace(
-        "NOT included: ", "NOT included: the patch-size (discretisation) error (mesh_error=False), ")
+    assert d["error"]["ci95_note"] == CI95_WITHOUT_MESH  # defined once, in luxsim/error_budget.py
+    assert "Richardson" in CI95_CONTENTS and "Richardson" not in CI95_WITHOUT_MESH
+    assert "NOT included: the patch-size (discretisation) error (mesh_error=False)" in CI95_WITHOUT_MESH
     for word in ("direct_exact", "direct_sampled_luminaires", "ci95_direct_bound_lux", "ci95_reflected_bound_lux"):
         assert word in CI95_CONTENTS
     jsonschema.validate(json.loads(json.dumps(d)), json.loads((ROOT / "schemas" / "results.schema.json").read_text()))
