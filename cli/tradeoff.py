@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 
+from .solve_args import _relative
+
 __all__ = ["add_parser", "run"]
 
 
@@ -20,8 +22,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("tradeoff", help="run the quality presets on a scene and recommend the cheapest one "
                                         "whose error (vs the most accurate run) is within a tolerance")
     p.add_argument("scene", help="USD stage (.usda/.usdc/.usdz)")
-    p.add_argument("--tolerance", type=float, default=0.01,
-                   help="largest acceptable relative error at any sensor, in (0, 1) (default 0.01 = 1 %%)")
+    p.add_argument("--tolerance", type=_relative, default=0.01,
+                   help="largest acceptable relative error at any sensor, e.g. 0.01 or 1%% (default 1 %%)")
     p.add_argument("--out", default="tradeoff-out", help="output folder for tradeoff.json and tradeoff.png "
                                                          "(default: tradeoff-out/)")
     p.add_argument("--presets", default="draft,standard,high",

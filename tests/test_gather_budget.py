@@ -72,3 +72,4 @@ def test_target_error_starts_from_the_presets_gather_rays():
     assert first["gather_rays"] == 256 and first["gather_ray_share"] == 0.0
     forced = luxsim.solve(OFFICE, quality="draft", seed=5, target_error=0.2, mesh_error=False, gather_ray_share=1.0)
     assert forced.target["steps"][0]["quality"]["gather_rays"] == 1024
+

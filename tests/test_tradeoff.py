@@ -207,3 +207,14 @@ def test_scene_folder_and_unreadable_stage_are_input_errors(tmp_path):
     junk.write_text("#usda 1.0\n(((( not usd\n")
     with pytest.raises(InputError, match="junk.usda"):  # raised in the child, re-raised here
         run_tradeoff(junk, presets=("draft",), reference="draft")
+
+
+def test_tradeoff_tolerance_takes_a_percentage_as_the_readme_writes_it():
+    """``luxsim tradeoff room.usda --tolerance 1%`` (README): the same parser as --target-error."""
+    from luxsim_cli.main import build_parser
+    p = build_parser()
+    assert p.parse_args(["tradeoff", "x.usda", "--tolerance", "1%"]).tolerance == pytest.approx(0.01)
+    assert p.parse_args(["tradeoff", "x.usda", "--tolerance", "0.02"]).tolerance == pytest.approx(0.02)
+    with pytest.raises(SystemExit) as e:
+        p.parse_args(["tradeoff", "x.usda", "--tolerance", "150%"])
+    assert e.value.code == 2
