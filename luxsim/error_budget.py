@@ -163,7 +163,9 @@ def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: in
     larger of |d1| and |d2| instead (the Cornell box's floor_centre at high: d1 = -0.25 %,
     d2 = +0.66 % of E, actual error -0.54 %).  Where they agree, the estimate is the two-mesh one.
     With ``step_sigma_lux`` the sign of d1 counts only where d1 stands out of the two solves' Monte
-    Carlo noise (|d1| > 1.96 sigma): a converged sensor's d1 is noise, and its sign says nothing.
+    Carlo noise (|d1| > 1.96 sigma).  The pipeline does not pass it: with it, 1 of 12 sensors of a
+    ``--target-error`` test fell outside (tests/test_target_error.py), so the solve keeps the plain
+    sign rule, the more conservative one.
     The difference also carries both runs' Monte Carlo noise (the gather rays share their stream,
     the form-factor rays do not); it is kept in the estimate, which makes it conservative -- on the
     Cornell box, removing the noise part (1.96 sigma of the difference) lowered the coverage at

@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from .error_budget import combined_sigma, mesh_error_bound
+from .error_budget import mesh_error_bound
 from .gather import GatherResult
 from .prepared import Evaluation, PreparedScene
 from .scene import Scene
@@ -110,9 +110,6 @@ def maintained_evaluation(prep: PreparedScene, ev: Evaluation, mf: np.ndarray,
         cev_m = cp.evaluate(flux_scale=mf)
         E_4h = None if coarser is None else coarser.evaluate(flux_scale=mf).gather.illuminance_lux.sum(axis=1)
         ev_m.mesh_bound_lux = mesh_error_bound(ev_m.gather.illuminance_lux.sum(axis=1),
-                                               cev_m.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h,
-                                               step_sigma_lux=combined_sigma(ev_m.gather.stderr_total_lux,
-                                                                             ev_m.form_factor_sigma_lux,
-                                                                             cev_m.gather.stderr_total_lux))
+                                               cev_m.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
         inc_c = (cev_m.E0 + cp.form_factors.matrix @ cev_m.solution.radiosity).sum(axis=1)
     return ev_m, ev_m.solution.radiosity, inc_c

@@ -33,7 +33,7 @@ import numpy as np
 
 from ._version import __version__
 from .energy import direct_flux_by_rays, energy_balance
-from .error_budget import CI95_CONTENTS, CI95_HIERARCHICAL, CI95_WITHOUT_MESH, combined_sigma, mesh_error_bound
+from .error_budget import CI95_CONTENTS, CI95_HIERARCHICAL, CI95_WITHOUT_MESH, mesh_error_bound
 from .gather import gather_hits, gather_rays_for
 from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
@@ -352,10 +352,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         ev_coarse = coarse_preps[0].evaluate(form_factor_error=True)
         E_4h = coarse_preps[1].evaluate().gather.illuminance_lux.sum(axis=1)
         ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
-                                             ev_coarse.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h,
-                                             step_sigma_lux=combined_sigma(
-                                                 ev.gather.stderr_total_lux, ev.form_factor_sigma_lux,
-                                                 ev_coarse.gather.stderr_total_lux, ev_coarse.form_factor_sigma_lux))
+                                             ev_coarse.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
         coarse_pair = (coarse_preps[0], ev_coarse)
         clock.lap("mesh_error")
     if reuse is not None:
