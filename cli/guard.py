@@ -7,8 +7,10 @@ errors, interrupts and anything unexpected become one line on stderr and a docum
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 from typing import Callable
 
 from luxsim.errors import LuxsimError
@@ -47,6 +49,27 @@ def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM s
     raise Terminated()
 
 
+#: The ``sys.unraisablehook`` that :func:`install_sigterm` wrapped (restored by :func:`restore_sigterm`).
+_PREVIOUS_UNRAISABLEHOOK = [None]
+
+#: How long after a SIGTERM that landed in a finaliser it is sent again, in seconds: long enough for
+#: the finaliser (and the hook) to return, short against any stage of a solve.
+RESEND_DELAY_S = 0.02
+
+
+def _on_unraisable(hook_args) -> None:
+    """A SIGTERM that lands in a finaliser (``__del__``, a weakref callback, e.g. matplotlib's while
+    a figure is freed) raises :class:`Terminated` where Python prints "Exception ignored" with a
+    traceback and drops it, and the run would go on as if nothing had been asked.  Instead: nothing
+    printed, and the signal sent again a moment later, so it lands in the running code."""
+    if isinstance(hook_args.exc_value, Terminated):
+        resend = threading.Timer(RESEND_DELAY_S, os.kill, (os.getpid(), signal.SIGTERM))
+        resend.daemon = True
+        resend.start()
+        return
+    (_PREVIOUS_UNRAISABLEHOOK[0] or sys.__unraisablehook__)(hook_args)
+
+
 def _terminated(err_out) -> int:
     print("luxsim: terminated (SIGTERM)", file=err_out)
     return EXIT_TERMINATED
@@ -58,9 +81,13 @@ def install_sigterm():
     Returns the previous handler (``None`` when nothing was installed), for :func:`restore_sigterm`.
     """
     try:
-        return signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread (e.g. main() called from a worker thread in tests)
         return None
+    if sys.unraisablehook is not _on_unraisable:
+        _PREVIOUS_UNRAISABLEHOOK[0] = sys.unraisablehook
+        sys.unraisablehook = _on_unraisable
+    return previous
 
 
 def restore_sigterm(previous) -> None:
@@ -73,6 +100,8 @@ def restore_sigterm(previous) -> None:
         old_mask = None
     try:
         signal.signal(signal.SIGTERM, previous)
+        if sys.unraisablehook is _on_unraisable:
+            sys.unraisablehook = _PREVIOUS_UNRAISABLEHOOK[0] or sys.__unraisablehook__
     except ValueError:
         pass
     finally:

@@ -60,3 +60,36 @@ def test_a_solve_that_does_not_converge_exits_3_and_says_so(room, tmp_path):
     assert "the solve did not converge" in r.stderr and "Traceback" not in r.stderr
     res = json.loads((out / "results.json").read_text())
     assert res["solver"]["converged"] is False
+
+
+_FINALISER_SCRIPT = r"""
+import os, signal, sys, time
+from luxsim_cli import guard
+
+class Slow:
+    def __del__(self):  # a finaliser (like matplotlib's weakref callbacks) the SIGTERM lands in
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)
+
+def job():
+    obj = Slow()
+    del obj  # the Terminated raised in __del__ is one Python would print and drop
+    for _ in range(200):  # the run goes on; the re-sent signal must stop it here
+        time.sleep(0.01)
+    print("ran to the end", file=sys.stderr)
+    return 0
+
+previous = guard.install_sigterm()
+sys.exit(guard.run_guarded(job))
+"""
+
+
+def test_sigterm_in_a_finaliser_still_terminates_without_a_traceback():
+    """A SIGTERM that arrives while a finaliser runs (CI once caught one in matplotlib's weakref
+    callback: "Exception ignored ... Traceback ... Terminated", and the run went on) ends the run
+    with 143 and one line, within a moment."""
+    r = subprocess.run([sys.executable, "-c", _FINALISER_SCRIPT], capture_output=True, text=True, timeout=60)
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
+    assert "ran to the end" not in r.stderr, r.stderr
+    assert r.returncode == guard.EXIT_TERMINATED == 143, (r.returncode, r.stderr)
+    assert r.stderr.strip() == "luxsim: terminated (SIGTERM)", r.stderr
