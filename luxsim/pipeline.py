@@ -342,8 +342,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     coarse_preps = None
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
-        if last_coarse is not None:  # their geometry too is reused: only their gather rays are cast again
-            coarse_preps = tuple(with_gather_rays(c, q.gather_rays) for c in last_coarse)
+        if last_coarse is not None:  # reused as they are: the fine mesh is compared along their rays
+            coarse_preps = last_coarse  # (prep.mesh_gather_hits), so more gather rays change nothing here
         else:  # meshes of 2h and 4h (the 4h one costs ~1/16), with the fine mesh's gather rays
             coarse_preps = tuple(prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
                                          patch_edge_m=k * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0,
@@ -351,7 +351,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                                  for k in (2.0, 4.0))
         ev_coarse = coarse_preps[0].evaluate(form_factor_error=True)
         E_4h = coarse_preps[1].evaluate().gather.illuminance_lux.sum(axis=1)
-        ev.mesh_bound_lux = mesh_error_bound(ev.gather.illuminance_lux.sum(axis=1),
+        ev.mesh_bound_lux = mesh_error_bound(prep.mesh_gather_lux(sol.radiosity),
                                              ev_coarse.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
         coarse_pair = (coarse_preps[0], ev_coarse)
         clock.lap("mesh_error")
@@ -398,7 +398,10 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                "mesh_error": {"method": "Richardson, meshes of edge h and 2h, order 1 (noise kept: conservative); "
                                         "where E(h) - E(2h) and E(2h) - E(4h) disagree in sign, the larger of the two",
                               "coarse_patch_edge_m": 2.0 * prep.patch_edge_m,
-                              "coarser_patch_edge_m": 4.0 * prep.patch_edge_m} if ev.mesh_bound_lux is not None
+                              "coarser_patch_edge_m": 4.0 * prep.patch_edge_m,
+                              "gather_rays": int((prep.gather_hits if prep.mesh_gather_hits is None
+                                                  else prep.mesh_gather_hits).shape[1])}
+               if ev.mesh_bound_lux is not None
                else None},
         luminaires=[{"path": l.path, "kind": l.kind, "flux_lm": l.flux_lm, "position_m": l.position_m.tolist()}
                     for l in scene.luminaires],

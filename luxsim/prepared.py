@@ -93,6 +93,11 @@ class PreparedScene:
     gather_rays_requested : int or None
         The preset's (or ``--gather-rays``) rays per sensor; ``quality.gather_rays`` is the
         number cast (:func:`luxsim.gather.gather_rays_for`).
+    mesh_gather_hits : ndarray (S, n_mesh_rays), int32, or None
+        The gather hits the mesh-error companions (meshes 2h, 4h) were gathered with, kept when
+        the gather has since been cast again with more rays (:func:`luxsim.regather.with_gather_rays`):
+        the patch-size estimate then compares the meshes along the same rays and needs no new
+        companion gather.  None: ``gather_hits``.  See :meth:`mesh_gather_lux`.
     """
 
     scene: Scene
@@ -148,6 +153,25 @@ class PreparedScene:
     patch_cull_bound_lux: np.ndarray | None = None
     culling: dict | None = None
     gather_rays_requested: int | None = None
+    mesh_gather_hits: np.ndarray | None = None
+
+    def mesh_gather_lux(self, radiosity: np.ndarray) -> np.ndarray:
+        """Indirect illuminance at the sensors along the mesh-error companions' gather rays, lx.
+
+        The value :func:`luxsim.error_budget.mesh_error_bound` compares with the companions'
+        (same rays, so the difference holds the patch-size error and little gather noise).
+
+        Parameters
+        ----------
+        radiosity : ndarray (N, K)
+            Reflected exitance of this mesh's patches, lm/m^2.
+
+        Returns
+        -------
+        ndarray (S,)
+        """
+        hits = self.gather_hits if self.mesh_gather_hits is None else self.mesh_gather_hits
+        return gather_from_hits(hits, radiosity).illuminance_lux.sum(axis=1)
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""

@@ -49,7 +49,8 @@ def with_gather_rays(prep: PreparedScene, gather_rays: int, gather_ray_share: fl
     -------
     PreparedScene
         A copy whose ``gather_hits``, ``quality.gather_rays`` (cast), ``quality.gather_ray_share``
-        and ``gather_rays_requested`` are new; its ``timings_s`` has the new ``gather_rays`` time
+        and ``gather_rays_requested`` are new; ``mesh_gather_hits`` keeps the hits of the first
+        gather (those the mesh-error companions were gathered with); its ``timings_s`` has the new ``gather_rays`` time
         and 0 for every reused stage.
     """
     t0 = time.perf_counter()
@@ -59,5 +60,6 @@ def with_gather_rays(prep: PreparedScene, gather_rays: int, gather_ray_share: fl
     hits = gather_hits(pts, nrm, prep.patches, prep.caster, cast, stage_rng(prep.seed, "gather"))
     timings = {k: 0.0 for k in prep.timings_s} | {"gather_rays": round(time.perf_counter() - t0, 4)}
     quality = dataclasses.replace(prep.quality, gather_rays=cast, gather_ray_share=float(gather_ray_share))
+    kept = prep.gather_hits.astype(np.int32) if prep.mesh_gather_hits is None else prep.mesh_gather_hits
     return dataclasses.replace(prep, quality=quality, gather_hits=hits, timings_s=timings,
-                               gather_rays_requested=int(gather_rays))
+                               gather_rays_requested=int(gather_rays), mesh_gather_hits=kept)

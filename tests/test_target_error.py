@@ -82,20 +82,35 @@ def test_gather_only_step_is_planned_when_it_suffices():
 
 
 def test_gather_only_step_reuses_the_geometry_and_equals_a_fresh_solve():
-    """A --target-error step that changes only the gather rays re-casts them alone (luxsim/regather.py)
-    and gives bit-for-bit the solve a fresh prepare at those settings gives."""
+    """A --target-error step that changes only the gather rays re-casts them alone (luxsim/regather.py):
+    its illuminance and its noise parts are bit for bit those of a fresh solve at the new settings;
+    its patch-size part is the first step's exactly (the fine mesh is compared with the 2h and 4h
+    companions along the rays they were gathered with, results.json ``mesh_error.gather_rays``),
+    so the companions are neither prepared nor gathered again."""
     from luxsim.pipeline import _solve_once
     from luxsim.quality import get_quality
-    q = get_quality("draft")
-    q4 = get_quality("draft", gather_rays=4 * q.gather_rays)
+    q = get_quality("draft", gather_ray_share=0.0)
+    q4 = get_quality("draft", gather_rays=4 * q.gather_rays, gather_ray_share=0.0)
     quiet = lambda stage, frac: None  # noqa: E731
     reuse: dict = {}
-    _solve_once(_room(), q, 3, None, quiet, True, True, None, reuse=reuse)
+    first = _solve_once(_room(), q, 3, None, quiet, True, True, None, reuse=reuse)
     again = _solve_once(_room(), q4, 3, None, quiet, True, True, None, reuse=reuse)
     fresh = _solve_once(_room(), q4, 3, None, quiet, True, True, None)
     assert again.timings_s["form_factors"] == 0.0 and again.timings_s["mesh"] == 0.0  # reused
-    for a, b in zip(again.grids, fresh.grids):
-        assert np.array_equal(a.illuminance_lux, b.illuminance_lux) and np.array_equal(a.ci95_lux, b.ci95_lux)
+    assert again.quality["gather_rays"] == 4 * first.quality["gather_rays"]
+    assert again.error["mesh_error"]["gather_rays"] == first.quality["gather_rays"]
+    assert fresh.error["mesh_error"]["gather_rays"] == fresh.quality["gather_rays"]
+    for a, b, f in zip(again.grids, fresh.grids, first.grids):
+        assert np.array_equal(a.illuminance_lux, b.illuminance_lux)
+        assert np.array_equal(a.extra["ci95_gather_lux"], b.extra["ci95_gather_lux"])
+        assert np.array_equal(a.extra["ci95_form_factor_lux"], b.extra["ci95_form_factor_lux"])
+        assert np.array_equal(a.extra["ci95_mesh_lux"], f.extra["ci95_mesh_lux"])
+        assert np.all(f.extra["ci95_mesh_lux"] > 0)
+    # and the kept rays are the first gather's, however many steps follow
+    q16 = get_quality("draft", gather_rays=16 * q.gather_rays, gather_ray_share=0.0)
+    third = _solve_once(_room(), q16, 3, None, quiet, True, True, None, reuse=reuse)
+    assert third.error["mesh_error"]["gather_rays"] == first.quality["gather_rays"]
+    assert np.array_equal(third.grids[0].extra["ci95_mesh_lux"], first.grids[0].extra["ci95_mesh_lux"])
 
 
 def test_gather_only_step_counts_the_gather_noise_inside_the_mesh_part():
