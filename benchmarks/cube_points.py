@@ -36,29 +36,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rhos", default="0.5,0.9,0.95")
     ap.add_argument("--quality", default="standard")
     ap.add_argument("--procs", type=int, default=2)
+    ap.add_argument("--radiance-options", default=RADIANCE_REFERENCE,
+                    help=f"rtrace options of the reference (default {RADIANCE_REFERENCE!r}); at rho = 0.5 "
+                         f"fewer bounces and more divisions, e.g. '-aa 0 -ad 16384 -ab 60 -lw 1e-9 -lr 0'")
+    ap.add_argument("--seeds", default="1", help="luxsim seeds, comma-separated (a row each)")
     args = ap.parse_args(argv)
     out = Path(tempfile.mkdtemp(prefix="cube-points-"))
-    print("| rho | max err | mean err | inside ci95 | closed-form indirect: luxsim / Radiance floor mean | luxsim s | Radiance s |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"reference: rtrace {args.radiance_options} (symmetrised over the floor's 8 symmetries)")
+    print("| rho | seed | max err (sensor, its ci95) | mean err | inside ci95 | closed-form indirect: luxsim / Radiance floor mean | luxsim s | Radiance s |")
+    print("|---|---|---|---|---|---|---|---|")
     for rho in [float(x) for x in args.rhos.split(",")]:
         scene = closed_cube(rho, n_side=10)
         exp = export_radiance(scene, out / f"cube_{rho}")
         t0 = time.perf_counter()
-        ref = symmetrise_floor(run_radiance(exp, rtrace_options=f"{RADIANCE_REFERENCE} {DIRECT_OPTIONS}",
+        ref = symmetrise_floor(run_radiance(exp, rtrace_options=f"{args.radiance_options} {DIRECT_OPTIONS}",
                                             processes=args.procs), 10)
         t_rad = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        r = luxsim.solve(scene, quality=args.quality, seed=1)
-        t_lux = time.perf_counter() - t0
-        g = r.grids[0]
-        E, ci = g.illuminance_lux, g.ci95_lux
-        rel = np.abs(E / ref - 1)
-        pts = g.points_m
-        closed = rho * FLUX_LM / (6 * CUBE_M ** 2 * (1 - rho))
-        direct = cube_direct(pts)
-        cf_l, cf_r = np.mean(E - direct) / closed - 1, np.mean(ref - direct) / closed - 1
-        print(f"| {rho} | {rel.max():.3%} | {rel.mean():.3%} | {np.mean(np.abs(E - ref) <= ci):.0%} | "
-              f"{cf_l:+.3%} / {cf_r:+.3%} | {t_lux:.1f} | {t_rad:.1f} |", flush=True)
+        for seed in [int(x) for x in args.seeds.split(",")]:
+            t0 = time.perf_counter()
+            r = luxsim.solve(scene, quality=args.quality, seed=seed)
+            t_lux = time.perf_counter() - t0
+            g = r.grids[0]
+            E, ci = g.illuminance_lux, g.ci95_lux
+            rel = np.abs(E / ref - 1)
+            worst = int(np.argmax(rel))
+            pts = g.points_m
+            closed = rho * FLUX_LM / (6 * CUBE_M ** 2 * (1 - rho))
+            direct = cube_direct(pts)
+            cf_l, cf_r = np.mean(E - direct) / closed - 1, np.mean(ref - direct) / closed - 1
+            print(f"| {rho} | {seed} | {rel.max():.3%} ([{worst}], {ci[worst] / E[worst]:.3%}) | {rel.mean():.3%} | "
+                  f"{np.mean(np.abs(E - ref) <= ci):.0%} | {cf_l:+.3%} / {cf_r:+.3%} | {t_lux:.1f} | {t_rad:.1f} |",
+                  flush=True)
     return 0
 
 

@@ -258,26 +258,29 @@ def part_costs(timings_s: dict[str, float]) -> dict[str, float]:
             for p, stages in PART_COST_STAGES.items()}
 
 
+#: A gather-only step is planned when it is predicted to bring ci95 within this share of the target
+#: (the full plan aims at 0.8): its prediction is close (the mesh part does not change, the gather
+#: part shrinks as 1 / sqrt(m)), and a miss costs one more cheap step.
+GATHER_ONLY_MARGIN = 0.95
+
+
 def _gather_only_factor(parts_rel: dict[str, float], budget_rel: float) -> int | None:
     """The smallest gather-ray multiplier m (4 or 16) that is predicted to bring ci95 within
     ``budget_rel``, or None.
 
-    The gather part shrinks as 1 / sqrt(m).  So does the noise inside the mesh part: the Richardson
-    estimate |E_h - E_2h| (:func:`luxsim.error_budget.mesh_error_bound`) keeps both solves' gather
-    noise, taken here as the gather part itself (the two gathers share their stream, so the noise
-    of the difference is below the sqrt(2) of independent ones); the rest of the mesh part is held
-    fixed: mesh_m = sqrt(max(mesh^2 - gather^2, 0) + gather^2 / m).  A prediction only: the step's
-    own ci95 decides whether the target is met.
+    The gather part shrinks as 1 / sqrt(m); the form-factor and shadow parts and the bounds stay.
+    So does the mesh part: a gather-only step compares the fine mesh with its 2h and 4h companions
+    along the rays they were gathered with (:attr:`luxsim.prepared.PreparedScene.mesh_gather_hits`),
+    so its patch-size estimate is the last step's exactly.  A prediction only: the step's own ci95
+    decides whether the target is met.
     """
     g = float(parts_rel.get("gather", 0.0))
     if g <= 0:
         return None
     other2 = sum(float(parts_rel.get(p, 0.0)) ** 2 for p in ("form_factor", "shadow"))
-    mesh = float(parts_rel.get("mesh", 0.0))
-    fixed = sum(float(parts_rel.get(p, 0.0)) for p in ("band",) + UNREFINED_BOUNDS)
+    fixed = sum(float(parts_rel.get(p, 0.0)) for p in ("mesh", "band") + UNREFINED_BOUNDS)
     for mult in (4, MAX_STEP):
-        mesh_m = np.sqrt(max(mesh * mesh - g * g, 0.0) + min(mesh, g) ** 2 / mult)
-        if np.sqrt(g * g / mult + other2) + mesh_m + fixed <= budget_rel:
+        if np.sqrt(g * g / mult + other2) + fixed <= budget_rel:
             return mult
     return None
 
@@ -300,8 +303,8 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
 
     First, though, a gather-only step is tried: when more final-gather rays alone (x4 or x16, the
     fewer the better) are predicted to bring the ci95 as it is computed -- the sampled parts in
-    quadrature, the rest added, the gather noise inside the mesh part shrinking with the gather
-    (:func:`_gather_only_factor`) -- within 0.8 x the target, only ``gather_rays`` changes.  Such a step reuses the mesh,
+    quadrature, the rest added, the mesh part unchanged
+    (:func:`_gather_only_factor`) -- within :data:`GATHER_ONLY_MARGIN` x the target, only ``gather_rays`` changes.  Such a step reuses the mesh,
     the direct light and the form factors (:mod:`luxsim.regather`), so it costs a fraction of any
     step that touches them.
 
@@ -329,7 +332,7 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     total = sampled + sum(parts_rel.get(p, 0.0) for p in ("mesh", "band", "culling") + UNREFINED_BOUNDS)
     if total <= target_rel or total <= 0:
         return q, {}
-    gather_only = _gather_only_factor(parts_rel, 0.8 * target_rel)
+    gather_only = _gather_only_factor(parts_rel, GATHER_ONLY_MARGIN * target_rel)
     if gather_only:
         value = int(q.gather_rays) * gather_only
         return replace(q, gather_rays=value), {"gather_rays": (float(q.gather_rays), float(value))}

@@ -70,14 +70,13 @@ def test_bad_target_is_an_input_error(bad):
 
 
 def test_gather_only_step_is_planned_when_it_suffices():
-    """More gather rays alone meet 0.8 x the target by the ci95 formula (sampled parts in quadrature,
-    the rest added, the mesh part's gather noise shrinking too): sqrt(0.004^2 / 4 + 0.0005^2) +
-    0.0005 / 2 = 0.231 % <= 0.32 %, so x4, nothing else; with form factors at 0.25 %, x4 gives
-    0.345 %, x16 0.282 %."""
+    """More gather rays alone meet 0.95 x the target by the ci95 formula (sampled parts in quadrature,
+    the rest added, the mesh part unchanged): sqrt(0.004^2 / 4 + 0.0005^2) + 0.0005 = 0.256 % <=
+    0.38 %, so x4, nothing else; with form factors at 0.28 %, x4 gives 0.394 %, x16 0.347 %."""
     q = PRESETS["draft"]
     q2, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0005, "mesh": 0.0005}, 0.004, 0.5)
     assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)} and q2.patch_edge_m == q.patch_edge_m
-    q3, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0025, "mesh": 0.0005}, 0.004, 0.5)
+    q3, ch = refine_quality(q, {"gather": 0.004, "form_factor": 0.0028, "mesh": 0.0005}, 0.004, 0.5)
     assert ch == {"gather_rays": (q.gather_rays, 16 * q.gather_rays)}
 
 
@@ -113,16 +112,19 @@ def test_gather_only_step_reuses_the_geometry_and_equals_a_fresh_solve():
     assert np.array_equal(third.grids[0].extra["ci95_mesh_lux"], first.grids[0].extra["ci95_mesh_lux"])
 
 
-def test_gather_only_step_counts_the_gather_noise_inside_the_mesh_part():
+def test_gather_only_step_keeps_the_mesh_part_in_its_prediction():
     """The 5.8 cube at rho = 0.9, 100 sensors, standard: gather 0.158 %, form factors 0.020 %, mesh
-    (Richardson, noise kept) 0.126 %.  The mesh part is no larger than the gather noise it carries,
-    so x4 gather rays are predicted to give sqrt(0.079^2 + 0.020^2) + 0.126 / 2 = 0.145 % <= 0.16 %:
-    no re-mesh.  A mesh part above the gather noise keeps its excess: the full plan again."""
+    0.126 %.  A gather-only step leaves the mesh part as it is (the companions are compared along
+    their own rays), so x4 gather rays predict sqrt(0.079^2 + 0.020^2) + 0.126 = 0.208 % > 0.95 x
+    0.2 % and x16 predicts sqrt(0.0395^2 + 0.020^2) + 0.126 = 0.170 % <= 0.19 %: x16, no re-mesh.
+    A mesh part of 0.16 % leaves no room for any gather (0.16 + 0.020 + 0.0395/...): the full plan."""
     q = PRESETS["standard"]
     parts = {"gather": 0.00158, "form_factor": 0.0002, "mesh": 0.00126}
     q2, ch = refine_quality(q, parts, 0.002, 0.25)
+    assert ch == {"gather_rays": (q.gather_rays, 16 * q.gather_rays)}
+    q2, ch = refine_quality(q, parts | {"mesh": 0.0009}, 0.002, 0.25)  # 0.0815 + 0.09 = 0.1715 %: x4 will do
     assert ch == {"gather_rays": (q.gather_rays, 4 * q.gather_rays)}
-    q3, ch = refine_quality(q, parts | {"mesh": 0.0025}, 0.002, 0.25)  # sqrt(2.5^2 - 1.58^2) = 1.94 > 1.6
+    q3, ch = refine_quality(q, parts | {"mesh": 0.0016}, 0.002, 0.25)  # 0.0447 + 0.16 = 0.2047 % > 0.19 %
     assert "patch_edge_m" in ch
 
 
