@@ -108,8 +108,8 @@ def maintained_evaluation(prep: PreparedScene, ev: Evaluation, mf: np.ndarray,
     if coarse is not None:
         cp, _ = coarse
         cev_m = cp.evaluate(flux_scale=mf)
-        E_4h = None if coarser is None else coarser.evaluate(flux_scale=mf).gather.illuminance_lux.sum(axis=1)
+        E_4h = None if coarser is None else coarser.mesh_gather_lux(coarser.evaluate(flux_scale=mf).solution.radiosity)
         ev_m.mesh_bound_lux = mesh_error_bound(prep.mesh_gather_lux(ev_m.solution.radiosity),
-                                               cev_m.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
+                                               cp.mesh_gather_lux(cev_m.solution.radiosity), E_coarser_lux=E_4h)
         inc_c = (cev_m.E0 + cp.form_factors.matrix @ cev_m.solution.radiosity).sum(axis=1)
     return ev_m, ev_m.solution.radiosity, inc_c

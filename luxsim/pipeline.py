@@ -48,7 +48,7 @@ from .prepared import PreparedScene
 from .quality import Quality, get_quality
 from .requirements import apply_requirements
 from .raycast import RayCaster
-from .regather import only_gather_changed, with_gather_rays
+from .regather import halves_the_mesh, only_gather_changed, with_gather_rays, with_mesh_gather_rays
 from .results import Results, grid_results, surface_photometry
 from .scene import Scene
 from .scene_checks import check_scene
@@ -328,9 +328,17 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     if last is not None and only_gather_changed(_requested(last[0]), q):
         prep, last_coarse = with_gather_rays(last[0], q.gather_rays, q.gather_ray_share), last[1]  # (2h, 4h)
     else:
-        del last  # free the last step's geometry before preparing anew
+        if (last is not None and last[1] is not None and mesh_error and halves_the_mesh(
+                _requested(last[0]), q, last[0].patch_edge_m, patch_edge_for(last[0].scene, q.patch_edge_m,
+                                                                              q.min_divisions))):
+            last_coarse = (last[0], last[1][0])  # the last mesh (h) and its 2h companion: now 2h and 4h
+        del last  # free the rest of the last step's geometry before preparing anew
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
                        max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
+        if last_coarse is not None:  # compared along the rays the companions were gathered with
+            c = last_coarse[0]
+            prep = with_mesh_gather_rays(prep, (c.gather_hits if c.mesh_gather_hits is None
+                                                else c.mesh_gather_hits).shape[1])
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral
     clock = _Clock()
     report("solve", 0.7)
@@ -342,17 +350,18 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
     coarse_preps = None
     if mesh_error and patches.n and scene.luminaires:
         report("mesh error", 0.95)
-        if last_coarse is not None:  # reused as they are: the fine mesh is compared along their rays
-            coarse_preps = last_coarse  # (prep.mesh_gather_hits), so more gather rays change nothing here
+        if last_coarse is not None:  # reused as they are (a gather-only step, or a halved mesh): the
+            coarse_preps = last_coarse  # fine mesh is compared along their rays (prep.mesh_gather_hits)
         else:  # meshes of 2h and 4h (the 4h one costs ~1/16), with the fine mesh's gather rays
             coarse_preps = tuple(prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
                                          patch_edge_m=k * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0,
                                          max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
                                  for k in (2.0, 4.0))
         ev_coarse = coarse_preps[0].evaluate(form_factor_error=True)
-        E_4h = coarse_preps[1].evaluate().gather.illuminance_lux.sum(axis=1)
+        E_4h = coarse_preps[1].mesh_gather_lux(coarse_preps[1].evaluate().solution.radiosity)
         ev.mesh_bound_lux = mesh_error_bound(prep.mesh_gather_lux(sol.radiosity),
-                                             ev_coarse.gather.illuminance_lux.sum(axis=1), E_coarser_lux=E_4h)
+                                             coarse_preps[0].mesh_gather_lux(ev_coarse.solution.radiosity),
+                                             E_coarser_lux=E_4h)
         coarse_pair = (coarse_preps[0], ev_coarse)
         clock.lap("mesh_error")
     if reuse is not None:

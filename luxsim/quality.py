@@ -298,7 +298,8 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
     few gather rays) is shrunk more than an expensive one (the mesh).  Parts under 5 % of the
     whole, and the unrefined bounds, keep their size (unless they alone exceed the budget: then
     every part is refined).  Ray counts x (1 / k)^2 (a power of 4, at
-    most ``MAX_STEP``), the patch edge x k (at least / sqrt(MAX_STEP)), the band tolerance and light_cull x k;
+    most ``MAX_STEP``), the patch edge halved (whatever k: the last step's mesh and its 2h companion are
+    then the new 2h and 4h companions, so the step prepares one mesh, not three), the band tolerance and light_cull x k;
     a part with k > 0.9 is left alone.  Without ``costs_s`` every part costs the same.
 
     First, though, a gather-only step is tried: when more final-gather rays alone (x4 or x16, the
@@ -364,8 +365,8 @@ def refine_quality(q: Quality, parts_rel: dict[str, float], target_rel: float, p
             continue
         knob = CI95_PARTS[part]
         old = getattr(q, knob)
-        if part == "mesh":
-            value = patch_edge_used_m * max(kp, 1.0 / np.sqrt(MAX_STEP))
+        if part == "mesh":  # halved, whatever k: the last two meshes are then the next companions
+            value = 0.5 * patch_edge_used_m  # (luxsim.regather.halves_the_mesh), so a step costs one mesh
             new[knob] = value
             new["min_divisions"] = 1  # the edge is now set explicitly
         elif part in ("band", "culling"):

@@ -21,7 +21,7 @@ from .prepared import PreparedScene
 from .quality import Quality
 from .seeds import stage_rng
 
-__all__ = ["only_gather_changed", "with_gather_rays"]
+__all__ = ["only_gather_changed", "with_gather_rays", "halves_the_mesh", "with_mesh_gather_rays", "RAY_KNOBS"]
 
 
 def only_gather_changed(old: Quality, new: Quality) -> bool:
@@ -29,6 +29,39 @@ def only_gather_changed(old: Quality, new: Quality) -> bool:
     then the geometry can be reused)."""
     gather_only = {"gather_rays": new.gather_rays, "gather_ray_share": new.gather_ray_share}
     return old != new and dataclasses.replace(old, **gather_only) == new
+
+
+#: The knobs that set only how many rays are cast, not the mesh: a companion solved with other
+#: values is as valid a mesh-error companion (more noise is kept in the estimate: conservative).
+RAY_KNOBS = ("gather_rays", "gather_ray_share", "rays_per_patch", "shadow_samples", "sensor_shadow_rays",
+             "min_divisions", "patch_edge_m", "tolerance")
+
+
+def halves_the_mesh(old: Quality, new: Quality, old_edge_used_m: float, new_edge_used_m: float) -> bool:
+    """Whether a ``--target-error`` step went from patch edge h to exactly h / 2, with the same
+    mesh-making settings otherwise (adaptive subdivision, form-factor method, direct light...).
+
+    Then the last step's mesh (h) and its 2h companion are this step's 2h and 4h companions: the
+    mesh depends on the used edge alone (``min_divisions`` only caps the edge,
+    :func:`luxsim.mesh.patch_edge_for`), so only the new fine mesh is prepared.  Ray counts may
+    differ (:data:`RAY_KNOBS`)."""
+    if not (old_edge_used_m > 0 and abs(new_edge_used_m - 0.5 * old_edge_used_m) <= 1e-9 * old_edge_used_m):
+        return False
+    same = {k: getattr(new, k) for k in RAY_KNOBS}
+    return dataclasses.replace(old, **same) == new
+
+
+def with_mesh_gather_rays(prep: PreparedScene, rays: int) -> PreparedScene:
+    """The prepared scene with ``mesh_gather_hits`` cast at ``rays`` per sensor (the count its
+    reused mesh-error companions were gathered with), from the gather's own stream, so the
+    patch-size estimate compares the meshes along the same rays; ``prep`` itself when it already
+    casts that many."""
+    if prep.gather_hits.shape[1] == int(rays):
+        return prep
+    pts = np.concatenate([g.points_m for g in prep.grids]) if prep.grids else np.zeros((0, 3))
+    nrm = np.concatenate([g.normals for g in prep.grids]) if prep.grids else np.zeros((0, 3))
+    hits = gather_hits(pts, nrm, prep.patches, prep.caster, int(rays), stage_rng(prep.seed, "gather"))
+    return dataclasses.replace(prep, mesh_gather_hits=hits.astype(np.int32))
 
 
 def with_gather_rays(prep: PreparedScene, gather_rays: int, gather_ray_share: float = 0.0) -> PreparedScene:

@@ -41,25 +41,30 @@ def test_refinement_policy_spends_on_the_widest_part():
                             0.01, 0.5)
     assert set(ch) == {"gather_rays"} and q2.gather_rays == 16 * q.gather_rays  # (0.04 / 0.008)^2 = 25 -> cap 16
     q3, ch = refine_quality(q, {"gather": 0.001, "mesh": 0.02}, 0.01, 0.5)  # gather < 5 %: kept, uses budget
-    assert set(ch) == {"patch_edge_m"} and q3.patch_edge_m == pytest.approx(0.5 * (0.8 * 0.01 - 0.001) / 0.02)
+    assert set(ch) == {"patch_edge_m"} and q3.patch_edge_m == pytest.approx(0.5 * 0.5)  # halved (k = 0.35)
+    q3b, ch = refine_quality(q, {"gather": 0.001, "mesh": 0.0095}, 0.01, 0.5)  # k = 0.74: halved too
+    assert set(ch) == {"patch_edge_m"} and q3b.patch_edge_m == pytest.approx(0.25)
     q4, ch = refine_quality(q, {"gather": 0.004, "band": 0.004}, 0.01, 0.5)
     assert q4 is q and ch == {}
 
 
 def test_refinement_is_cost_aware_and_meets_its_budget():
     """The plan k_p = mu (c_p / v_p)^(1/3) minimises sum c_p / k_p^2 under sum k_p v_p = 0.8 target:
-    with the mesh 30x dearer than the gather, the patch edge shrinks less (0.125 -> 0.0829 m instead
-    of 0.0519 m with equal costs) and the ray counts more; the plan meets the budget exactly.  (With
-    form factors at 0.05 % instead of 0.08 % a gather-only step would be predicted to suffice.)"""
+    with the mesh 30x dearer than the gather, the ray counts shrink their parts more (form-factor
+    rays x16 instead of x4 with equal costs); the plan meets the budget exactly.  The mesh itself is
+    halved either way (the last two meshes are then the next step's companions).  (With form
+    factors at 0.05 % instead of 0.08 % a gather-only step would be predicted to suffice.)"""
     q = PRESETS["draft"]
     parts = {"gather": 0.0013, "form_factor": 0.0008, "mesh": 0.0015}
     costs = {"gather": 0.3, "form_factor": 1.0, "mesh": 9.0}
     qa, ca = refine_quality(q, parts, 0.002, 0.125, costs)
     qe, ce = refine_quality(q, parts, 0.002, 0.125)
-    assert qa.patch_edge_m > qe.patch_edge_m and qa.rays_per_patch > qe.rays_per_patch
+    assert qa.patch_edge_m == qe.patch_edge_m == pytest.approx(0.0625)
+    assert qa.rays_per_patch == 16 * q.rays_per_patch and qe.rays_per_patch == 4 * q.rays_per_patch
     w = {p: (costs[p] / v) ** (1 / 3) for p, v in parts.items()}
     mu = 0.8 * 0.002 / sum(parts[p] * w[p] for p in parts)
-    assert qa.patch_edge_m == pytest.approx(0.125 * mu * w["mesh"])
+    k_ff = mu * w["form_factor"]  # (1 / k)^2 rounded up to a power of 4
+    assert 4 < 1 / k_ff ** 2 <= 16
     assert sum(parts[p] * mu * w[p] for p in parts) == pytest.approx(0.8 * 0.002)
 
 
