@@ -141,3 +141,36 @@ def test_small_parts_that_alone_exceed_a_tiny_target_are_refined_too():
     q2, ch = refine_quality(q, {"gather": 0.0004, "band": 0.0003, "mesh": 0.02}, 1e-4, 0.5)
     assert {"patch_edge_m", "gather_rays", "band_tolerance"} <= set(ch), ch
     assert q2.patch_edge_m < q.patch_edge_m and q2.gather_rays > q.gather_rays
+
+
+def test_a_halved_mesh_reuses_the_last_two_meshes_as_its_companions():
+    """A --target-error step that halves the patch edge (and changes ray counts at most) takes the
+    last step's mesh (h) and its 2h companion as its own 2h and 4h companions: only the new mesh is
+    prepared, and its patch-size part is mesh_error_bound of the three along the companions' rays.
+    A step that also changes how meshes are made (adaptive subdivision) prepares fresh companions."""
+    from dataclasses import replace
+
+    from luxsim.error_budget import mesh_error_bound
+    from luxsim.pipeline import _solve_once
+    from luxsim.quality import get_quality
+    quiet = lambda stage, frac: None  # noqa: E731
+    q = get_quality("draft", gather_ray_share=0.0)
+    reuse: dict = {}
+    first = _solve_once(_room(), q, 3, None, quiet, True, True, None, reuse=reuse)
+    p1, (c2, _c4) = reuse["prepared"]
+    h = first.quality["patch_edge_used_m"]
+    q2 = replace(q, patch_edge_m=0.5 * h, min_divisions=1, rays_per_patch=4 * q.rays_per_patch,
+                 gather_rays=4 * q.gather_rays)
+    second = _solve_once(_room(), q2, 3, None, quiet, True, True, None, reuse=reuse)
+    p2, (d2, d4) = reuse["prepared"]
+    assert d2 is p1 and d4 is c2
+    assert second.error["mesh_error"]["coarse_patch_edge_m"] == pytest.approx(h)
+    assert second.error["mesh_error"]["gather_rays"] == q.gather_rays < second.quality["gather_rays"]
+    E = [p.mesh_gather_lux(p.evaluate().solution.radiosity) for p in (p2, p1, c2)]
+    want = mesh_error_bound(E[0], E[1], E_coarser_lux=E[2])
+    assert np.allclose(second.grids[0].extra["ci95_mesh_lux"], want, rtol=1e-9, atol=1e-12)
+    assert np.all(want > 0)
+    q3 = replace(q2, patch_edge_m=0.25 * h, adaptive_levels=q2.adaptive_levels + 1)
+    _solve_once(_room(), q3, 3, None, quiet, True, True, None, reuse=reuse)
+    _, (e2, e4) = reuse["prepared"]
+    assert e2 is not p2 and e4 is not p1
