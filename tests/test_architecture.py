@@ -21,7 +21,7 @@ LAYERS: list[tuple[str, int]] = [
     ("luxsim.scene", 1), ("luxsim.sampling", 1), ("luxsim.seeds", 1), ("luxsim.output_set", 1),
     ("luxsim.dask_client", 1),
     ("luxsim.spectral", 2), ("luxsim.photometry", 2), ("luxsim.quality", 2), ("luxsim.grids", 2), ("luxsim.floorplan", 2), ("luxsim.isolux", 2),
-    ("luxsim.mesh", 2), ("luxsim.cluster", 2), ("luxsim.raycast", 2), ("luxsim.render", 2), ("luxsim.error_budget", 2), ("luxsim.stat_intervals", 3),
+    ("luxsim.mesh", 2), ("luxsim.cluster", 2), ("luxsim.raycast", 2), ("luxsim.processes", 2), ("luxsim.render", 2), ("luxsim.error_budget", 2), ("luxsim.stat_intervals", 3),
     ("luxsim.shading", 2), ("luxsim.tonemap", 2), ("luxsim.camera", 2),
     ("luxsim.texture_sampling", 2), ("luxsim.patch_textures", 2),
     ("luxsim.usd", 3), ("luxsim.usd.stage_options", 3), ("luxsim.usd.shaping_attrs", 3),

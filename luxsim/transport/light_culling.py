@@ -56,6 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..luminaires import LuminaireModel
+from ..processes import MIN_TASKS, default_processes, map_in_processes
 from ..raycast import default_threads, thread_pool
 from ..luminaires.base import DirectResult
 
@@ -451,23 +452,33 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
                 c = c_all[lo:hi]
                 tasks.extend((j, int(k), lo + np.flatnonzero(c == k)) for k in np.unique(c))  # a few classes
 
-        def one(task, task_rng) -> None:
+        def compute(task, task_rng) -> tuple:
             j, k, at = task
             args = (j, I[at]) if k is None else (j, I[at], k)
             res = evaluate(*args) if task_rng is None else evaluate(*args, rng=task_rng)
-            vE[at], vN[at], vS[at], vX[at], vB[at] = (res.E_lux, res.near_field, res.stderr_lux, res.exact,
-                                                      res.absolute_bound())
+            return res.E_lux, res.near_field, res.stderr_lux, res.exact, res.absolute_bound()
+
+        def store(task, values: tuple) -> None:
+            at = task[2]
+            vE[at], vN[at], vS[at], vX[at], vB[at] = values
+
+        def one(task, task_rng) -> None:
+            store(task, compute(task, task_rng))
 
         if rng is None:  # the caller's evaluate draws from its own stream: one call after another
             for t in tasks:
                 one(t, None)
         else:
             # each call gets its own stream, spawned from rng's seed sequence (rng's own stream is
-            # not consumed): the same numbers whatever the number of threads, and the calls run side
-            # by side (each writes its own positions; their rays go to the ray threads)
+            # not consumed): the same numbers whatever the number of workers.  Many calls run in
+            # forked worker processes (their numpy steps hold the GIL, luxsim/processes.py); a few
+            # side by side in threads (each writes its own positions; their rays go to the ray threads)
             rngs = [np.random.default_rng(c) for c in _seed_sequence(rng).spawn(len(tasks))]
-            threads = default_threads()
-            if threads > 1 and len(tasks) > 1:
+            threads, procs = default_threads(), default_processes()
+            if procs > 1 and len(tasks) >= MIN_TASKS:
+                for t, values in zip(tasks, map_in_processes(compute, list(zip(tasks, rngs)), procs)):
+                    store(t, values)
+            elif threads > 1 and len(tasks) > 1:
                 for f in [_eval_pool(threads).submit(one, t, r) for t, r in zip(tasks, rngs)]:
                     f.result()
             else:
