@@ -151,8 +151,7 @@ MESH_ORDER = 1
 
 
 def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: int = MESH_ORDER,
-                     E_coarser_lux: np.ndarray | None = None, step_sigma_lux: np.ndarray | None = None
-                     ) -> np.ndarray:
+                     E_coarser_lux: np.ndarray | None = None) -> np.ndarray:
     """Discretisation (patch-size) error of the inter-reflected illuminance, by Richardson.
 
     With E(h) = E + C h^p, two meshes of edge h and 2h give E(h) - E = (E(h) - E(2h)) / (2^p - 1).
@@ -162,10 +161,9 @@ def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: in
     d1 = E(h) - E(2h) and d2 = E(2h) - E(4h) disagree in sign -- not yet converging -- gets the
     larger of |d1| and |d2| instead (the Cornell box's floor_centre at high: d1 = -0.25 %,
     d2 = +0.66 % of E, actual error -0.54 %).  Where they agree, the estimate is the two-mesh one.
-    With ``step_sigma_lux`` the sign of d1 counts only where d1 stands out of the two solves' Monte
-    Carlo noise (|d1| > 1.96 sigma).  The pipeline does not pass it: with it, 1 of 12 sensors of a
-    ``--target-error`` test fell outside (tests/test_target_error.py), so the solve keeps the plain
-    sign rule, the more conservative one.
+    (A variant that counted the sign of d1 only where it stood out of the two solves' Monte Carlo
+    noise, |d1| > 1.96 sigma, let 1 of 12 sensors of a ``--target-error`` test fall outside in a CI
+    run, tests/test_target_error.py; it was removed: the plain sign rule is the more conservative.)
     The difference also carries both runs' Monte Carlo noise (the gather rays share their stream,
     the form-factor rays do not); it is kept in the estimate, which makes it conservative -- on the
     Cornell box, removing the noise part (1.96 sigma of the difference) lowered the coverage at
@@ -179,9 +177,6 @@ def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: in
         Assumed convergence order p.
     E_coarser_lux : ndarray (S,), optional
         The same on a mesh of edge 4h.
-    step_sigma_lux : ndarray (S,), optional
-        Monte Carlo standard error of d1 (the two solves' gather and form-factor sigma in
-        quadrature: an upper value, since their gathers share a stream), lx.
 
     Returns
     -------
@@ -194,8 +189,6 @@ def mesh_error_bound(E_fine_lux: np.ndarray, E_coarse_lux: np.ndarray, order: in
         return bound
     d2 = np.asarray(E_coarse_lux, dtype=np.float64) - np.asarray(E_coarser_lux, dtype=np.float64)
     oscillating = d1 * d2 < 0.0
-    if step_sigma_lux is not None:
-        oscillating &= np.abs(d1) > Z95 * np.asarray(step_sigma_lux, dtype=np.float64)
     return np.where(oscillating, np.maximum(np.abs(d1), np.abs(d2)), bound)
 
 

@@ -41,11 +41,3 @@ def test_a_solve_states_the_three_meshes():
     assert me["coarser_patch_edge_m"] == 2 * me["coarse_patch_edge_m"] and "disagree in sign" in me["method"]
     assert "four times the edge" in r.error["ci95_note"]
 
-
-def test_a_first_step_inside_the_noise_keeps_the_two_mesh_estimate():
-    """A converged sensor's d1 is Monte Carlo noise: its sign against d2 says nothing, so with the
-    step's sigma given, opposite signs count only where |d1| > 1.96 sigma."""
-    Eh, E2h, E4h = np.array([100.0, 100.0]), np.array([100.05, 100.5]), np.array([99.0, 99.0])
-    sigma = np.array([0.1, 0.1])  # d1 = -0.05 (noise) and -0.5 (real); d2 = +1.05 and +1.5
-    got = mesh_error_bound(Eh, E2h, E_coarser_lux=E4h, step_sigma_lux=sigma)
-    assert np.allclose(got, [0.05, 1.5])
