@@ -10,8 +10,9 @@ so nothing but the task number goes in and the result arrays come back.
 Determinism: each call gets its own random stream, spawned from the stage's seed sequence before
 the fork, so the results are the same bits whatever the number of workers (a test checks it).
 
-Workers are single-threaded (``LUXSIM_THREADS=1``: the parent's thread pools do not exist in a
-forked child), ignore SIGINT and take SIGTERM's default action, so an interrupted or terminated
+Workers are single-threaded (``LUXSIM_THREADS=1`` and every ray caster's queries in the calling
+thread, :func:`luxsim.raycast.forked_worker_reset`: the parent's pool threads do not exist in a
+forked child, so a query handed to them would wait for ever), ignore SIGINT and take SIGTERM's default action, so an interrupted or terminated
 run ends as its parent does (docs/error-contract.md), without a worker's traceback.
 
 ``LUXSIM_PROCESSES``: the number of workers (default: :func:`luxsim.raycast.default_threads`;
@@ -25,7 +26,7 @@ import os
 import signal
 from typing import Any, Callable, Sequence
 
-from .raycast import default_threads
+from .raycast import default_threads, forked_worker_reset
 
 __all__ = ["default_processes", "map_in_processes", "MIN_TASKS"]
 
@@ -47,6 +48,7 @@ def default_processes() -> int:
 
 
 def _worker_init() -> None:
+    forked_worker_reset()  # the ray casters' pool threads are not in this process
     os.environ["LUXSIM_THREADS"] = "1"
     os.environ["LUXSIM_PROCESSES"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)

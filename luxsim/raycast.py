@@ -58,8 +58,23 @@ def _batches(n_rays: int, threads: int) -> list[tuple[int, int]]:
     return [(s, min(s + size, n_rays)) for s in range(0, n_rays, size)]
 
 
+def forked_worker_reset() -> None:
+    """In a forked worker process (:mod:`luxsim.processes`): the parent's pool threads do not
+    exist here, and a lock may have been copied while held, so every query runs in the calling
+    thread from now on, whatever a caster's ``threads``."""
+    global _POOL_LOCK
+    _THREAD_CAP[0] = 1
+    _POOLS.clear()
+    _POOL_LOCK = threading.Lock()
+
+
+#: The most threads a query runs on (1 in a forked worker: :func:`forked_worker_reset`).
+_THREAD_CAP = [1 << 30]
+
+
 def _run_batches(fn, n_rays: int, threads: int) -> None:
     """Call ``fn(start, end)`` over the batches, in the pool when it pays (results in place)."""
+    threads = min(int(threads), _THREAD_CAP[0])
     batches = _batches(n_rays, threads)
     if threads <= 1 or len(batches) <= 1:
         for a, b in batches:

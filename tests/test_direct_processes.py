@@ -73,3 +73,30 @@ def test_a_solve_gives_the_same_bits_in_workers_and_in_one_process(monkeypatch):
     assert np.array_equal(a.internals["direct_lux"], b.internals["direct_lux"])
     sampled = np.concatenate([g.extra["ci95_shadow_lux"] for g in a.grids])
     assert np.count_nonzero(sampled) >= 4  # some penumbrae were sampled: the streams matter
+
+
+_THREADED_CHILD_SCRIPT = r"""
+import sys
+sys.path.insert(0, {tests!r})
+import numpy as np
+import luxsim, luxsim.raycast as rc, luxsim.transport.light_culling as lc
+from test_direct_processes import _room
+rc._MIN_BATCH = 8   # every shadow-ray query is cut into several batches: the pool is used
+lc.MIN_TASKS = 1    # and this small room's calls run in workers
+[f.result() for f in [rc.thread_pool(2).submit(abs, -k) for k in range(4)]]  # the parent's pool has threads
+r = luxsim.solve(_room(), quality="draft", seed=5, mesh_error=False)
+print("ok", float(np.concatenate([g.illuminance_lux for g in r.grids]).sum()))
+"""
+
+
+def test_workers_cast_their_rays_themselves_not_on_the_parents_pool_threads():
+    """A forked worker has no pool threads: a caster built with 2 threads must cast in the
+    worker's own thread (luxsim.raycast.forked_worker_reset), or the query waits for ever.  Run in
+    a subprocess with a timeout, so a regression fails instead of hanging the suite."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    env = dict(os.environ, LUXSIM_THREADS="2", LUXSIM_PROCESSES="2")
+    code = _THREADED_CHILD_SCRIPT.format(tests=str(Path(__file__).parent))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180, env=env)
+    assert r.returncode == 0 and r.stdout.startswith("ok"), r.stderr[-2000:]

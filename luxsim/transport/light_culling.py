@@ -476,7 +476,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
             rngs = [np.random.default_rng(c) for c in _seed_sequence(rng).spawn(len(tasks))]
             threads, procs = default_threads(), default_processes()
             if procs > 1 and len(tasks) >= MIN_TASKS:
-                for t, values in zip(tasks, map_in_processes(compute, list(zip(tasks, rngs)), procs)):
+                for t, values in zip(tasks, map_in_processes(compute, list(zip(tasks, rngs)), procs, min_tasks=MIN_TASKS)):
                     store(t, values)
             elif threads > 1 and len(tasks) > 1:
                 for f in [_eval_pool(threads).submit(one, t, r) for t, r in zip(tasks, rngs)]:
