@@ -75,7 +75,16 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
     q_last: Quality | None = None
     while True:
         t0 = time.perf_counter()
-        res = solve_once(q)
+        try:
+            res = solve_once(q)
+        except InputError as err:  # the memory guard refuses a refined step before allocating:
+            if not steps or err.where != "--max-memory":  # stop with the last step's result
+                raise
+            reason = f"the next step would not fit in memory ({err.what.split(';')[0]})"
+            steps[-1]["refused"] = err.what
+            res, worst, where, met = last_res, steps[-1]["worst_ci95_rel"], steps[-1]["worst_sensor"], False
+            break
+        last_res = res
         took = time.perf_counter() - t0
         # from here on the gather's rays are the number cast, exactly (a x4 step is then x4 rays)
         q = dataclasses.replace(q, gather_rays=int(res.quality.get("gather_rays", q.gather_rays)), gather_ray_share=0.0)

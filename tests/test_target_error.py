@@ -35,6 +35,27 @@ def test_time_budget_stops_and_says_so():
     assert any("--target-error" in w for w in res.warnings)
 
 
+def test_a_step_the_memory_guard_refuses_ends_the_loop_with_the_last_result(monkeypatch):
+    """A small target on the Cornell box once asked for a 19.4 GiB step: the memory guard refuses it
+    before allocating, and the loop stops there with the last step's result, saying why."""
+    import luxsim.memory_guard as mg
+    real = mg.check_memory
+    edges = []
+
+    def guard(scene, q, edge, *a, **k):
+        edges.append(edge)
+        if edge < 0.999 * edges[0]:  # the first step (edges h, 2h, 4h) fits; a finer mesh does not
+            raise InputError("--max-memory", "this solve would need about 99 GiB; use a coarser preset")
+        return real(scene, q, edge, *a, **k)
+    monkeypatch.setattr("luxsim.pipeline.check_memory", guard)
+    res = luxsim.solve(_room(), quality="draft", seed=3, target_error=1e-4)
+    t = res.target
+    assert not t["met"] and "would not fit in memory" in t["stopped_because"] and len(t["steps"]) == 1
+    assert "99 GiB" in t["steps"][0]["refused"]
+    assert t["achieved_rel"] == t["steps"][0]["worst_ci95_rel"] > 1e-4
+    assert any("not fit in memory" in w for w in res.warnings)
+    assert np.all(np.isfinite(res.grids[0].illuminance_lux))
+
 def test_refinement_policy_spends_on_the_widest_part():
     q = PRESETS["draft"]
     q2, ch = refine_quality(q, {"gather": 0.04, "form_factor": 0.001, "shadow": 0.0, "mesh": 0.0, "band": 0.0},
