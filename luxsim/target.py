@@ -73,6 +73,7 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
     steps: list[dict] = []
     stage_cost: dict[str, float] = {}  # latest non-zero time of each stage (a reused stage's 0 is not its cost)
     q_last: Quality | None = None
+    last_res = None  # the last step that was solved
     while True:
         t0 = time.perf_counter()
         try:
