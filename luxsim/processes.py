@@ -16,7 +16,8 @@ forked child, so a query handed to them would wait for ever), ignore SIGINT and 
 run ends as its parent does (docs/error-contract.md), without a worker's traceback.
 
 ``LUXSIM_PROCESSES``: the number of workers (default: :func:`luxsim.raycast.default_threads`;
-``1`` runs every call in the calling process).  Only ``fork`` platforms (Linux) use workers.
+``1`` runs every call in the calling process).  Only ``fork`` platforms (Linux) use workers, and
+not from a daemonic process (a Dask worker of ``luxsim batch``: it may not have children).
 """
 
 from __future__ import annotations
@@ -38,8 +39,11 @@ _JOB: list = [None]  # (function, items), set just before the fork; the workers 
 
 def default_processes() -> int:
     """Worker processes for the direct light: ``LUXSIM_PROCESSES`` if set, else the threads'
-    number (:func:`luxsim.raycast.default_threads`); 1 where ``fork`` is not available."""
+    number (:func:`luxsim.raycast.default_threads`); 1 where ``fork`` is not available or in a
+    daemonic process (which may not have children)."""
     if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if multiprocessing.current_process().daemon:  # e.g. a Dask worker (luxsim batch): no children allowed
         return 1
     env = os.environ.get("LUXSIM_PROCESSES", "")
     if env.strip().isdigit() and int(env) >= 1:

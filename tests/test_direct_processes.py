@@ -46,6 +46,19 @@ def test_env_sets_the_number_of_workers(monkeypatch):
     assert default_processes() == 1
 
 
+def test_a_daemonic_process_runs_the_calls_itself(monkeypatch):
+    """A Dask worker (luxsim batch) is daemonic: multiprocessing refuses it children, so the calls
+    stay in it whatever LUXSIM_PROCESSES says."""
+    import multiprocessing
+    monkeypatch.setenv("LUXSIM_PROCESSES", "2")
+    monkeypatch.setattr(multiprocessing.current_process(), "_config",
+                        dict(multiprocessing.current_process()._config, daemon=True))
+    assert multiprocessing.current_process().daemon
+    assert default_processes() == 1
+    out = map_in_processes(_square, [(i, 0) for i in range(80)], min_tasks=2)
+    assert {r[1] for r in out} == {os.getpid()}
+
+
 def _room():
     lights = [rect_emitter((x, y, 2.79), (0.4, 0.4), flux_lm=1500.0, path=f"/L{i}{j}")
               for i, x in enumerate((0.7, 2.0, 3.3)) for j, y in enumerate((0.7, 2.0, 3.3))]
