@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["LuxsimError", "InputError"]
+__all__ = ["LuxsimError", "InputError", "MemoryLimitError"]
 
 
 class LuxsimError(Exception):
@@ -24,3 +24,9 @@ class InputError(LuxsimError):
         self.where = str(where)
         self.what = str(what)
         super().__init__(f"{self.where}: {self.what}")
+
+
+class MemoryLimitError(InputError):
+    """The memory guard's refusal (:func:`luxsim.memory_guard.check_memory`): the solve would need
+    more than ``--max-memory``; raised before allocating, so a ``--target-error`` loop can stop at
+    its last step instead (:func:`luxsim.target.solve_to_target`)."""

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, MemoryLimitError
 from .gather import gather_rays_for
 from .cluster import cluster_angle_for
 from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
@@ -233,7 +233,7 @@ def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_me
     est = estimate_memory(scene, q, edge_m, n_sensors, bands)
     limit = int(max_memory_bytes) if max_memory_bytes is not None else int(DEFAULT_SHARE * available_memory_bytes())
     if est.total_bytes > limit:
-        raise InputError("--max-memory", (
+        raise MemoryLimitError("--max-memory", (
             f"this solve would need about {est.describe()} at patch edge {edge_m:g} m, over the limit of "
             f"{limit / _GIB:.1f} GiB; use a coarser preset (--quality draft), a larger --patch-edge, fewer "
             f"--rays-per-patch / --gather-rays, or raise --max-memory (default {DEFAULT_SHARE:.0%} of the "

@@ -336,9 +336,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
                        max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
         if last_coarse is not None:  # compared along the rays the companions were gathered with
-            c = last_coarse[0]
-            prep = with_mesh_gather_rays(prep, (c.gather_hits if c.mesh_gather_hits is None
-                                                else c.mesh_gather_hits).shape[1])
+            prep = with_mesh_gather_rays(prep, last_coarse[0].mesh_hits.shape[1])
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral
     clock = _Clock()
     report("solve", 0.7)
@@ -408,8 +406,7 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
                                         "where E(h) - E(2h) and E(2h) - E(4h) disagree in sign, the larger of the two",
                               "coarse_patch_edge_m": 2.0 * prep.patch_edge_m,
                               "coarser_patch_edge_m": 4.0 * prep.patch_edge_m,
-                              "gather_rays": int((prep.gather_hits if prep.mesh_gather_hits is None
-                                                  else prep.mesh_gather_hits).shape[1])}
+                              "gather_rays": int(prep.mesh_hits.shape[1])}
                if ev.mesh_bound_lux is not None
                else None},
         luminaires=[{"path": l.path, "kind": l.kind, "flux_lm": l.flux_lm, "position_m": l.position_m.tolist()}

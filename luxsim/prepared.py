@@ -155,6 +155,11 @@ class PreparedScene:
     gather_rays_requested: int | None = None
     mesh_gather_hits: np.ndarray | None = None
 
+    @property
+    def mesh_hits(self) -> np.ndarray:
+        """The gather hits of the patch-size estimate: ``mesh_gather_hits``, else ``gather_hits``."""
+        return self.gather_hits if self.mesh_gather_hits is None else self.mesh_gather_hits
+
     def mesh_gather_lux(self, radiosity: np.ndarray) -> np.ndarray:
         """Indirect illuminance at the sensors along the mesh-error companions' gather rays, lx.
 
@@ -170,8 +175,7 @@ class PreparedScene:
         -------
         ndarray (S,)
         """
-        hits = self.gather_hits if self.mesh_gather_hits is None else self.mesh_gather_hits
-        return gather_from_hits(hits, radiosity).illuminance_lux.sum(axis=1)
+        return gather_from_hits(self.mesh_hits, radiosity).illuminance_lux.sum(axis=1)
 
     def band_reflectance(self, reflectance_81: np.ndarray | None = None) -> np.ndarray:
         """Per-material band reflectances (n_materials, K) for given spectra (default: the scene's)."""

@@ -21,7 +21,14 @@ from .prepared import PreparedScene
 from .quality import Quality
 from .seeds import stage_rng
 
-__all__ = ["only_gather_changed", "with_gather_rays", "halves_the_mesh", "with_mesh_gather_rays", "RAY_KNOBS"]
+__all__ = ["only_gather_changed", "with_gather_rays", "halves_the_mesh", "with_mesh_gather_rays", "MESH_INDEPENDENT_KNOBS"]
+
+
+def _sensors(prep: PreparedScene) -> tuple[np.ndarray, np.ndarray]:
+    """All grids' sensor points (S, 3), m, and unit normals (S, 3), in the gather's order."""
+    if not prep.grids:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate([g.points_m for g in prep.grids]), np.concatenate([g.normals for g in prep.grids])
 
 
 def only_gather_changed(old: Quality, new: Quality) -> bool:
@@ -31,9 +38,11 @@ def only_gather_changed(old: Quality, new: Quality) -> bool:
     return old != new and dataclasses.replace(old, **gather_only) == new
 
 
-#: The knobs that set only how many rays are cast, not the mesh: a companion solved with other
-#: values is as valid a mesh-error companion (more noise is kept in the estimate: conservative).
-RAY_KNOBS = ("gather_rays", "gather_ray_share", "rays_per_patch", "shadow_samples", "sensor_shadow_rays",
+#: The knobs that do not change the mesh made at a given used edge (ray counts, the solver's
+#: tolerance; ``patch_edge_m`` and ``min_divisions`` only through the used edge, compared apart): a
+#: companion solved with other values is as valid a mesh-error companion (more noise is kept in
+#: the estimate: conservative).
+MESH_INDEPENDENT_KNOBS = ("gather_rays", "gather_ray_share", "rays_per_patch", "shadow_samples", "sensor_shadow_rays",
              "min_divisions", "patch_edge_m", "tolerance")
 
 
@@ -44,10 +53,10 @@ def halves_the_mesh(old: Quality, new: Quality, old_edge_used_m: float, new_edge
     Then the last step's mesh (h) and its 2h companion are this step's 2h and 4h companions: the
     mesh depends on the used edge alone (``min_divisions`` only caps the edge,
     :func:`luxsim.mesh.patch_edge_for`), so only the new fine mesh is prepared.  Ray counts may
-    differ (:data:`RAY_KNOBS`)."""
+    differ (:data:`MESH_INDEPENDENT_KNOBS`)."""
     if not (old_edge_used_m > 0 and abs(new_edge_used_m - 0.5 * old_edge_used_m) <= 1e-9 * old_edge_used_m):
         return False
-    same = {k: getattr(new, k) for k in RAY_KNOBS}
+    same = {k: getattr(new, k) for k in MESH_INDEPENDENT_KNOBS}
     return dataclasses.replace(old, **same) == new
 
 
@@ -58,8 +67,7 @@ def with_mesh_gather_rays(prep: PreparedScene, rays: int) -> PreparedScene:
     casts that many."""
     if prep.gather_hits.shape[1] == int(rays):
         return prep
-    pts = np.concatenate([g.points_m for g in prep.grids]) if prep.grids else np.zeros((0, 3))
-    nrm = np.concatenate([g.normals for g in prep.grids]) if prep.grids else np.zeros((0, 3))
+    pts, nrm = _sensors(prep)
     hits = gather_hits(pts, nrm, prep.patches, prep.caster, int(rays), stage_rng(prep.seed, "gather"))
     return dataclasses.replace(prep, mesh_gather_hits=hits.astype(np.int32))
 
@@ -87,8 +95,7 @@ def with_gather_rays(prep: PreparedScene, gather_rays: int, gather_ray_share: fl
         and 0 for every reused stage.
     """
     t0 = time.perf_counter()
-    pts = np.concatenate([g.points_m for g in prep.grids]) if prep.grids else np.zeros((0, 3))
-    nrm = np.concatenate([g.normals for g in prep.grids]) if prep.grids else np.zeros((0, 3))
+    pts, nrm = _sensors(prep)
     cast = gather_rays_for(int(gather_rays), len(pts), prep.patches.n * prep.quality.rays_per_patch, gather_ray_share)
     hits = gather_hits(pts, nrm, prep.patches, prep.caster, cast, stage_rng(prep.seed, "gather"))
     timings = {k: 0.0 for k in prep.timings_s} | {"gather_rays": round(time.perf_counter() - t0, 4)}

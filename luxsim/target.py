@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from .errors import InputError
+from .errors import InputError, MemoryLimitError
 from .quality import Quality, part_costs, refine_quality
 from .regather import only_gather_changed
 from .results import worst_interval
@@ -78,8 +78,8 @@ def solve_to_target(solve_once: Callable[[Quality], "Results"], q: Quality, targ
         t0 = time.perf_counter()
         try:
             res = solve_once(q)
-        except InputError as err:  # the memory guard refuses a refined step before allocating:
-            if not steps or err.where != "--max-memory":  # stop with the last step's result
+        except MemoryLimitError as err:  # the guard refuses a refined step before allocating:
+            if not steps:  # stop with the last step's result
                 raise
             reason = f"the next step would not fit in memory ({err.what.split(';')[0]})"
             steps[-1]["refused"] = err.what

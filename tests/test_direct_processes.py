@@ -11,14 +11,17 @@ import luxsim.transport.light_culling as lc
 from luxsim.processes import default_processes, map_in_processes
 from scenes import box_surfaces, grid, merge_surfaces, rect_emitter, scene
 
-pytestmark = pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
-                                reason="workers need fork")
+#: Only where the platform cannot fork (Windows): luxsim then keeps every call in one process
+#: (default_processes() == 1), so there are no workers to test; the tests without it run everywhere.
+needs_fork = pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                                reason="no fork on this platform: luxsim runs the direct light in one process, no workers to test")
 
 
 def _square(x, y):
     return (x * x + y, os.getpid())
 
 
+@needs_fork
 def test_map_in_processes_keeps_the_order_and_runs_in_workers():
     items = [(i, 3) for i in range(40)]
     out = map_in_processes(_square, items, processes=2, min_tasks=2)
@@ -34,11 +37,13 @@ def _boom(i):
     return i
 
 
+@needs_fork
 def test_a_workers_error_reaches_the_caller():
     with pytest.raises(ValueError, match="luminaire 7"):
         map_in_processes(_boom, [(i,) for i in range(20)], processes=2, min_tasks=2)
 
 
+@needs_fork
 def test_env_sets_the_number_of_workers(monkeypatch):
     monkeypatch.setenv("LUXSIM_PROCESSES", "3")
     assert default_processes() == 3
@@ -68,6 +73,7 @@ def _room():
                  [grid(pts, [[0, 0, 1]] * len(pts))], rho=0.5)
 
 
+@needs_fork
 def test_a_solve_gives_the_same_bits_in_workers_and_in_one_process(monkeypatch):
     """Nine luminaires at draft (culling and roulette on): every per-luminaire call in two forked
     workers (MIN_TASKS lowered so this small room uses them) against all in this process."""
@@ -102,6 +108,7 @@ print("ok", float(np.concatenate([g.illuminance_lux for g in r.grids]).sum()))
 """
 
 
+@needs_fork
 def test_workers_cast_their_rays_themselves_not_on_the_parents_pool_threads():
     """A forked worker has no pool threads: a caster built with 2 threads must cast in the
     worker's own thread (luxsim.raycast.forked_worker_reset), or the query waits for ever.  Run in

@@ -50,8 +50,10 @@ def test_refused_at_standard_runs_at_draft():
            for name in ("draft", "standard")}
     assert est["draft"] < est["standard"]
     limit = int(np.sqrt(est["draft"] * est["standard"]))
-    with pytest.raises(InputError, match="--max-memory"):
+    with pytest.raises(InputError, match="--max-memory") as refused:
         luxsim.solve(sc, quality="standard", max_memory_bytes=limit, mesh_error=False)
+    from luxsim.errors import MemoryLimitError
+    assert isinstance(refused.value, MemoryLimitError)  # what a --target-error loop stops on
     r = luxsim.solve(sc, quality="draft", max_memory_bytes=limit, mesh_error=False)
     assert r.grids[0].illuminance_lux[0] > 0
 

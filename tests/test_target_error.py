@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import luxsim
-from luxsim.errors import InputError
+from luxsim.errors import InputError, MemoryLimitError
 from luxsim.quality import PRESETS, refine_quality
 from scenes import box_surfaces, grid, rect_emitter, scene
 
@@ -45,7 +45,7 @@ def test_a_step_the_memory_guard_refuses_ends_the_loop_with_the_last_result(monk
     def guard(scene, q, edge, *a, **k):
         edges.append(edge)
         if edge < 0.999 * edges[0]:  # the first step (edges h, 2h, 4h) fits; a finer mesh does not
-            raise InputError("--max-memory", "this solve would need about 99 GiB; use a coarser preset")
+            raise MemoryLimitError("--max-memory", "this solve would need about 99 GiB; use a coarser preset")
         return real(scene, q, edge, *a, **k)
     monkeypatch.setattr("luxsim.pipeline.check_memory", guard)
     res = luxsim.solve(_room(), quality="draft", seed=3, target_error=1e-4)
