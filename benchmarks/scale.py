@@ -65,6 +65,18 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     scene.run(o, d, output=1)
     one = rays / (time.perf_counter() - t0)
     out = {"raw_embree_1thread_rays_per_s": one}
+    # raw embreex on every core: the same rays cut in one contiguous part per thread, one
+    # scene.run per part, all parts at once (embreex releases the GIL): the yardstick "using
+    # both cores" of the form-factor stage's rate
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+    k = max(1, os.cpu_count() or 1)
+    cuts = np.linspace(0, rays, k + 1).astype(int)
+    with ThreadPoolExecutor(max_workers=k) as ex:
+        t0 = time.perf_counter()
+        list(ex.map(lambda ab: scene.run(o[ab[0]:ab[1]], d[ab[0]:ab[1]], output=1), zip(cuts[:-1], cuts[1:])))
+        out["raw_embree_all_threads_rays_per_s"] = rays / (time.perf_counter() - t0)
+    out["raw_threads"] = k
     try:
         from luxsim.raycast import RayCaster
         caster = RayCaster(corners)
@@ -226,7 +238,7 @@ def main(argv=None) -> int:
     rows = []
     hdr = (f"{'n':>3} {'floor m2':>8} {'lum':>4} {'sensors':>7} {'patches':>8} {'wall s':>7} "
            f"{'cpu s':>7} {'dir cpu':>7} {'direct':>7} {'adapt':>6} {'ff':>7} {'gather':>6} {'solve':>6} {'peakMiB':>7} {'estMiB':>7} {'lum/patch':>9} "
-           f"{'lum/sensor':>10} {'ffMray/s':>8} {'raw1t':>6} {'castNt':>6}")
+           f"{'lum/sensor':>10} {'ffMray/s':>8} {'raw1t':>6} {'rawNt':>6} {'ff/rawNt':>8} {'castNt':>6}")
     print(f"open-plan office, quality {args.quality}, {args.desk} desks, cluster_max_angle_deg "
           f"{'preset' if args.cluster_max_angle_deg is None else args.cluster_max_angle_deg}, runs {args.runs} (median), "
           f"seed {args.seed}..")
@@ -252,6 +264,8 @@ def main(argv=None) -> int:
               f"{t.get('form_factors', 0):>7.1f} {t.get('gather_rays', 0):>6.1f} {t.get('solve', 0):>6.1f} "
               f"{r['peak_rss_MiB']:>7.0f} {r.get('mem_estimate_MiB', 0):>7.0f} {lp:>9} {ls:>10} {r.get('ff_rays_per_s', 0) / 1e6:>8.2f} "
               f"{r.get('raw_embree_1thread_rays_per_s', 0) / 1e6:>6.2f} "
+              f"{r.get('raw_embree_all_threads_rays_per_s', 0) / 1e6:>6.2f} "
+              f"{100 * r.get('ff_rays_per_s', 0) / max(r.get('raw_embree_all_threads_rays_per_s', 0), 1e-9):>7.0f}% "
               f"{r.get('luxsim_caster_threaded_rays_per_s', 0) / 1e6:>6.2f}", flush=True)
     ok = [r for r in rows if "error" not in r]
     if len(ok) >= 2:

@@ -102,9 +102,10 @@ def gather_hits(points_m: np.ndarray, normals: np.ndarray, patches: Patches, cas
     per_chunk = max(1, _RAY_CHUNK // n)
     for s in range(0, S, per_chunk):
         e = min(s + per_chunk, S)
-        dirs = cosine_hemisphere(nrm[s:e], n, rng).reshape(-1, 3)
-        origins = np.repeat(pts[s:e], n, axis=0)
-        tri, _ = caster.intersect(origins, dirs, normals=np.repeat(nrm[s:e], n, axis=0))
+        dirs = cosine_hemisphere(nrm[s:e], n, rng, dtype=np.float32).reshape(-1, 3)  # Embree's precision
+        # every ray leaves on the front of its sensor: the origin pushed off once per sensor
+        origins = np.repeat(pts[s:e] + caster.offset_m * nrm[s:e], n, axis=0)
+        tri, _ = caster.intersect(origins, dirs)
         hits[s:e] = resolve_hits(patches, tri, dirs).reshape(e - s, n)
     return hits
 

@@ -163,10 +163,12 @@ class RayCaster:
         origins_m : ndarray (R, 3)
             Ray origins, world metres (float64).
         directions : ndarray (R, 3)
-            Ray directions (any length; unit recommended).
+            Ray directions (any length; unit recommended), float64 or float32 (kept: Embree
+            traces in float32).
         normals : ndarray (R, 3), optional
             Surface normal at each origin: the origin is pushed ``offset_m`` off the surface
-            towards the side the ray leaves on.
+            towards the side the ray leaves on.  Without it the origins are used as given
+            (a caller whose rays all leave on the front pushes them itself, once per surface).
         offset_m : float, optional
             Override of the default origin offset, metres.
 
@@ -177,17 +179,26 @@ class RayCaster:
         distance_m : ndarray (R,), float64
             Distance along the (unit-normalised) direction to the hit, metres; inf on a miss.
         """
-        o, d = self._prepare(origins_m, directions, normals, offset_m)
+        if normals is not None:
+            o, d = self._prepare(origins_m, directions, normals, offset_m)  # recentred, pushed off
+        else:  # recentred batch by batch, in the pool's threads
+            o = np.asarray(origins_m, dtype=np.float64).reshape(-1, 3)
+            d = np.asarray(directions).reshape(-1, 3)
+            if d.dtype != np.float32:  # float32 directions stay float32 (Embree's own precision)
+                d = d.astype(np.float64, copy=False)
+        recentred = normals is not None
         r = len(o)
         tri = np.full(r, -1, dtype=np.int64)
         dist = np.full(r, np.inf)
         if self._scene is None or r == 0:
             return tri, dist
-        norm = np.linalg.norm(d, axis=1)
-        du = d / np.where(norm > 0, norm, 1.0)[:, None]
 
         def batch(s: int, e: int) -> None:
-            res = self._scene.run(o[s:e].astype(np.float32), du[s:e].astype(np.float32), output=1)
+            ob = o[s:e] if recentred else o[s:e] - self.centre_m
+            db = d[s:e]
+            norm = np.linalg.norm(db, axis=1)
+            du = db / np.where(norm > 0, norm, 1.0)[:, None]
+            res = self._scene.run(ob.astype(np.float32), du.astype(np.float32, copy=False), output=1)
             hit = res["geomID"] >= 0
             tri[s:e][hit] = res["primID"][hit]
             dist[s:e][hit] = res["tfar"][hit]

@@ -260,3 +260,44 @@ def test_clusters_are_culled_within_the_bound():
     d = full.grids[0].illuminance_lux - cut.grids[0].illuminance_lux
     bound = cut.grids[0].extra["ci95_culling_lux"]
     assert np.all(bound > 0) and np.all(d <= bound * (1 + 1e-6) + 1e-9) and np.all(d >= -1e-7 * full.grids[0].illuminance_lux)
+
+
+def _full_sort_keep(b: np.ndarray, est: np.ndarray, share: float) -> np.ndarray:
+    """Pass 1's rule written out with one full sort per row (the definition)."""
+    kept = np.zeros(b.shape, dtype=bool)
+    for r in range(len(b)):  # a reference, row by row
+        order = np.argsort(b[r], kind="stable")
+        cs = np.cumsum(b[r][order])
+        ce = np.cumsum(est[r][order])
+        with np.errstate(invalid="ignore"):
+            skip = ((cs <= share * (ce[-1] - ce)) & np.isfinite(cs)) | (b[r][order] <= 0)
+        kept[r, order[~skip]] = True
+    return kept
+
+
+def test_first_pass_sorting_only_the_largest_candidates_selects_what_a_full_sort_does():
+    """Rows of 300 luminaires with bounds falling off as 1/d^4 (most of them skipped), some rows
+    with an infinite bound (never culled), some with zeros (dark pairs), some where the 32
+    candidates are too few (many comparable luminaires): the split selection equals the
+    row-by-row full sort, and the fast path is taken by most rows."""
+    rng = np.random.default_rng(7)
+    P, J = 400, 300
+    d = rng.uniform(1.0, 60.0, (P, J))
+    b = 1e4 / d ** 4
+    est = b * rng.uniform(0.3, 1.0, (P, J))
+    b[:20] = rng.uniform(1.0, 2.0, (20, J))  # flat rows: the candidates are not enough
+    est[:20] = b[:20] * 0.9
+    b[20:30, 5] = np.inf
+    est[20:30, 5] = np.inf
+    b[30:60, :100] = 0.0
+    est[30:60, :100] = 0.0
+    share = 0.02 / light_culling.PASS1_SAFETY
+    ref = _full_sort_keep(b, est, share)
+    got = light_culling.first_pass_keep(b, est, share, candidates=32)
+    assert np.array_equal(got, ref)
+    kept = ref.sum(axis=1)[60:]
+    assert np.median(kept) < 32 < kept.max()  # most rows fit in the candidates, some do not
+    assert ref[:20].sum(axis=1).min() > 32  # the flat rows need the full sort
+    # every row keeps the rule: the skipped bounds sum to <= share x the kept estimates
+    fin = np.isfinite(b).all(axis=1)
+    assert (np.where(ref, 0, b).sum(axis=1)[fin] <= share * np.where(ref, est, 0).sum(axis=1)[fin] * (1 + 1e-12)).all()

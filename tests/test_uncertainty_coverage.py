@@ -53,8 +53,14 @@ def test_ci95_covers_the_cornell_mitsuba_points_at_draft_and_standard():
     """Against an independent reference (Mitsuba 3, 2^22 samples per point): the interval must
     hold the truth at >= 95 % of the points, mesh and band-averaging errors included.  The
     `high` row comes from benchmarks/coverage.py (too slow here): 98.6 % on 2026-12-24 (94.2 %
-    with the two-mesh patch-size estimate alone: docs/architecture.md)."""
-    rows = {q: cornell_coverage(q, range(2)) for q in ("draft", "standard")}
+    with the two-mesh patch-size estimate alone: docs/architecture.md).
+
+    Seeds 0-3: 92 points per preset.  With two seeds (46 points) one draw more or less outside
+    moves the share by 2.2 %, and a run whose intervals hold the truth at 95 % has 3 or more of
+    46 outside 40 % of the time: when the form-factor and gather rays changed streams
+    (2026-12-24, float32 directions), seeds 0-1 at standard went from 45/46 to 43/46 inside,
+    while over seeds 0-7 it was 183/184 before and 181/184 after (docs/scale.md)."""
+    rows = {q: cornell_coverage(q, range(4)) for q in ("draft", "standard")}
     print("\npreset    coverage  max error  median ci95")
     for q, (cov, err, w) in rows.items():
         print(f"{q:<9} {cov:8.1%}  {err:9.2%}  {w:11.2%}")

@@ -140,12 +140,14 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
         m = e - s
         origins, nrm = patch_points(patches, s, e, n, rng)  # on the real surface, its normal there
         origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
-        dirs = cosine_hemisphere(patches.normals[s:e], n, rng)
-        perm = np.argsort(rng.random((m, n)), axis=1)  # decorrelate point and direction strata
-        dirs = np.take_along_axis(dirs, perm[..., None], axis=1).reshape(-1, 3)
+        # float32 directions (Embree's precision), their strata in a random order per patch:
+        # decorrelated from the point strata
+        dirs = cosine_hemisphere(patches.normals[s:e], n, rng, shuffle=True, dtype=np.float32).reshape(-1, 3)
         if patches.clustered:  # a cluster's members: cosine about each member's own normal
             dirs = rotate_directions(dirs, np.repeat(patches.normals[s:e], n, axis=0), nrm)
-        tri, _ = caster.intersect(origins, dirs, normals=nrm)
+        # every ray leaves on the front of the surface it starts on: pushed off it once, here
+        origins += caster.offset_m * nrm
+        tri, _ = caster.intersect(origins, dirs)
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), n)
         ok = (j >= 0) & (j != i + s)

@@ -331,6 +331,77 @@ def _eval_pool(n: int) -> ThreadPoolExecutor:
         return _EVAL_POOLS[n]
 
 
+#: Largest candidates per receiver that pass 1 sorts (:func:`first_pass_keep`): receivers whose
+#: other luminaires' bounds already fit the skip rule sort only these.
+FIRST_PASS_CANDIDATES = 128
+
+
+def _keep_sorted(b: np.ndarray, est: np.ndarray, share: float, base_b: np.ndarray | float = 0.0,
+                 base_e: np.ndarray | float = 0.0, total_e: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Pass 1's rule on rows of bounds ``b`` and estimates ``est`` (R, K): the order sorting
+    each row by ``b`` (stable) and which sorted pairs are kept.  ``base_b``, ``base_e``: bound and
+    estimate sums of pairs already skipped ahead of these (R,); ``total_e``: each row's estimate
+    sum of all its pairs (default ``base_e`` + the row's)."""
+    order = np.argsort(b, axis=1, kind="stable")
+    bs = np.take_along_axis(b, order, axis=1)
+    cs = np.cumsum(bs, axis=1)
+    cs += np.reshape(base_b, (-1, 1))
+    ce = np.cumsum(np.take_along_axis(est, order, axis=1), axis=1)
+    ce += np.reshape(base_e, (-1, 1))
+    tot = ce[:, -1:] if total_e is None else np.reshape(total_e, (-1, 1))
+    with np.errstate(invalid="ignore"):  # inf - inf (a never-culled luminaire): nan, not skipped
+        skip = (cs <= share * (tot - ce)) & np.isfinite(cs)
+    skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
+    return order, ~skip
+
+
+def first_pass_keep(b: np.ndarray, est: np.ndarray, share: float,
+                    candidates: int = FIRST_PASS_CANDIDATES) -> np.ndarray:
+    """Pass 1's selection (P, J) bool: per receiver, skip the smallest bounds ``b`` while their
+    sum stays <= ``share`` x the kept pairs' estimates ``est`` (the module docstring).
+
+    The skipped pairs are a prefix of the row sorted by ``b``, and most of a large row is in
+    it: a receiver among hundreds of luminaires keeps a few dozen.  So each row is first split
+    (``numpy.argpartition``, linear) into its ``candidates`` largest bounds and the rest; where
+    the rest's bound sum already satisfies the rule against the whole row's estimates, all of
+    the rest is skipped (the rule holds at the end of the prefix, so it holds for all of it)
+    and only the candidates are sorted.  Rows where it does not (or holding an infinite bound)
+    sort in full.  The selection is the full sort's, up to the rounding of the sums (and the
+    order among equal bounds straddling the split).
+    """
+    P, J = b.shape
+    kept = np.zeros((P, J), dtype=bool)
+    K = int(candidates)
+    if J <= K or P == 0:
+        order, k_sorted = _keep_sorted(b, est, share)
+        np.put_along_axis(kept, order, k_sorted, axis=1)
+        return kept
+    split = J - K
+    idx = np.argpartition(b, split, axis=1)
+    top = idx[:, split:]  # (P, K) the candidates' columns
+    bt, et = np.take_along_axis(b, top, axis=1), np.take_along_axis(est, top, axis=1)
+    with np.errstate(invalid="ignore"):  # inf - inf (a never-culled luminaire): nan, the full sort
+        b_rest = b.sum(axis=1) - bt.sum(axis=1)  # the rest's sums, lx
+        e_top = et.sum(axis=1)
+        e_rest = est.sum(axis=1) - e_top
+        fast = np.isfinite(b_rest) & np.isfinite(e_rest) & (b_rest <= share * e_top)
+    slow = np.flatnonzero(~fast)
+    if len(slow):
+        order, k_sorted = _keep_sorted(b[slow], est[slow], share)
+        sub = np.zeros((len(slow), J), dtype=bool)
+        np.put_along_axis(sub, order, k_sorted, axis=1)
+        kept[slow] = sub
+    g = np.flatnonzero(fast)
+    if len(g):
+        order, k_sorted = _keep_sorted(bt[g], et[g], share, np.maximum(b_rest[g], 0.0), e_rest[g],
+                                       e_rest[g] + e_top[g])
+        cols = np.take_along_axis(top[g], order, axis=1)
+        rows = np.broadcast_to(g[:, None], cols.shape)
+        kept[rows[k_sorted], cols[k_sorted]] = True
+    return kept
+
+
 #: Budget classes of the kept pairs (``budget_classes=True``): a pair whose estimated unoccluded
 #: value is below ``MINOR_SHARE ** c`` of the receiver's largest is in class ``c`` (at most
 #: ``MINOR_CLASSES``); the caller gives it ``MINOR_SHARE ** c`` of the shadow-ray budget.
@@ -510,16 +581,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         # without sorting: their bounds are 0, and so are their estimates
         live = np.flatnonzero(~(b <= 0.0).all(axis=0))
         bl, el = (b, est) if len(live) == J else (b[:, live], est[:, live])
-        order = np.argsort(bl, axis=1, kind="stable")
-        bs = np.take_along_axis(bl, order, axis=1)
-        cs = np.cumsum(bs, axis=1)
-        ce = np.cumsum(np.take_along_axis(el, order, axis=1), axis=1)
-        with np.errstate(invalid="ignore"):  # inf - inf (a never-culled luminaire): nan, not skipped
-            skip = (cs <= (tol / PASS1_SAFETY) * (ce[:, -1:] - ce)) & np.isfinite(cs)
-        skip |= bs <= 0.0  # provably dark pairs (cs is non-decreasing: the skips are a prefix)
-        k_sorted = ~skip
-        kl = np.zeros_like(k_sorted)
-        np.put_along_axis(kl, order, k_sorted, axis=1)
+        kl = first_pass_keep(bl, el, tol / PASS1_SAFETY)
         if len(live) == J:
             kp = kl
         else:
