@@ -96,11 +96,18 @@ def _symmetric_estimate(F: sp.csr_matrix, A: np.ndarray, weighting: str) -> sp.c
     resolve the pair far better.  ``"mean"``: G = (A F + (A F)^T) / 2.
     """
     if weighting == "variance":
-        H = (F + F.T).tocsr()
-        H.sum_duplicates()  # canonical (sorted, unique): the order the COO round trip gave
-        r = np.repeat(np.arange(H.shape[0]), np.diff(H.indptr))
-        c = H.indices
-        H.data = H.data * (A[r] * A[c] / np.maximum(A[r] + A[c], 1e-300))
+        if not F.has_canonical_format:  # sorted and unique: then F + F^T is too, without a sort
+            F = F.copy()
+            F.sum_duplicates()
+        H = F + F.T.tocsr()
+        if not H.has_canonical_format:
+            H.sum_duplicates()
+        Ar = np.repeat(A, np.diff(H.indptr))  # A of each entry's row, A[c] of its column
+        Ac = A[H.indices]
+        den = np.maximum(Ar + Ac, 1e-300)
+        Ar *= Ac
+        Ar /= den
+        H.data = H.data * Ar
         return H
     if weighting == "mean":
         G = sp.diags(A) @ F
@@ -155,8 +162,10 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     G = _symmetric_estimate(F, A, weighting)
     target = A * np.asarray(row_sums, dtype=np.float64)
     d, sweeps = balance_symmetric(G, target, rtol=rtol, max_steps=iterations)
-    D = sp.diags(d)
-    out = (sp.diags(1.0 / np.where(A > 0, A, 1.0)) @ D @ G @ D).tocsr()
+    # diag(1/A) D G D, entry by entry: (d_i / A_i) G_ij d_j (the products' own order)
+    scale_rows = (1.0 / np.where(A > 0, A, 1.0)) * d
+    out = sp.csr_matrix(((scale_rows[np.repeat(np.arange(len(d)), np.diff(G.indptr))] * G.data) * d[G.indices],
+                         G.indices.copy(), G.indptr.copy()), shape=G.shape)
     out.eliminate_zeros()
     after = np.asarray(out.sum(axis=1)).ravel()
     over = after > 1.0 + ROW_CLAMP_SLACK  # physical by construction: no row may sum above 1
@@ -275,14 +284,16 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
     t_all = np.asarray(target, dtype=np.float64)
     d = np.zeros(len(t_all))
     idx = np.flatnonzero((np.asarray(G.sum(axis=1)).ravel() > 0) & (t_all > 0))
-    while len(idx):  # a row whose every partner was left out cannot reach its target: leave it out too
+    # a row whose every partner was left out cannot reach its target: leave it out too (with every
+    # row in, each has a partner: its row sum is > 0)
+    while 0 < len(idx) < len(t_all):
         alive = np.asarray(G[idx][:, idx].sum(axis=1)).ravel() > 0
         if alive.all():
             break
         idx = idx[alive]
     if not len(idx):
         return d, 0
-    Gs = G[idx][:, idx].tocsr()
+    Gs = G.tocsr() if len(idx) == len(t_all) else G[idx][:, idx].tocsr()
     t = t_all[idx]
     x = np.ones(len(idx))
     steps = 0

@@ -68,7 +68,7 @@ __all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct",
 #: S <= tol E are re-opened by pass 2).
 PASS1_SAFETY = 1.5
 
-_PAIRS_PER_CHUNK = 2_000_000  # receiver x luminaire bounds held at once
+_PAIRS_PER_CHUNK = 1 << 18  # receiver x luminaire pairs per chunk of pass 1: its ~15 (P, J) temporaries stay in cache (2 MiB each)
 
 
 @dataclass(frozen=True)
@@ -440,6 +440,40 @@ def budget_class(estimates: np.ndarray) -> np.ndarray:
 ROULETTE_SHARE = 0.25
 
 
+def _roulette(kept: np.ndarray, estimates: np.ndarray, share: float, rng: np.random.Generator
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The roulette's draw on one chunk's kept pairs (``kept`` (R, J) bool, their estimates).
+
+    A kept pair whose estimate is ``rel < share`` of its receiver's largest kept one (finite
+    estimates only; ``rel = 1`` where that largest is 0) is a minor pair: evaluated with
+    probability ``p = clip(rel / share, 1e-12, 1)``, one uniform draw of ``rng`` per minor pair in
+    row-major order.  Works on the kept pairs only (a few dozen of hundreds per receiver), as
+    :func:`share_of_largest` would on the dense rows.
+
+    Returns
+    -------
+    rows, cols : ndarray (M,)
+        The minor pairs (row within the chunk, luminaire), row-major.
+    p : ndarray (M,)
+        Their probabilities.
+    drawn : ndarray (M,), bool
+        Whether each is evaluated (then weighted ``1 / p``).
+    """
+    r, c = np.nonzero(kept)
+    e = estimates[r, c]
+    top = np.zeros(len(kept))
+    if len(r):
+        first = np.flatnonzero(np.concatenate([[True], r[1:] != r[:-1]]))
+        top[r[first]] = np.maximum.reduceat(e, first)  # each receiver's largest kept estimate
+    t = top[r]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(t > 0, e / np.where(t > 0, t, 1.0), 1.0)
+    minor = np.flatnonzero((rel < share) & np.isfinite(e))
+    p = np.clip(rel[minor] / share, 1e-12, 1.0)
+    drawn = rng.random(len(minor)) < p
+    return r[minor], c[minor], p, drawn
+
+
 def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel],
                   evaluate: Callable[..., DirectResult], tolerance: float, budget_classes: bool = False,
                   roulette_share: float = 0.0, rng: np.random.Generator | None = None
@@ -601,15 +635,11 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
             done = [select(s, e) for s, e in window]
         for (s, e), (kp, est) in zip(window, done):  # in order: the roulette's draws are the serial ones
             if roulette:  # minor kept pairs: evaluated with probability rel / share, weighted 1 / p
-                rel = share_of_largest(est, among=kp)
-                minor = kp & (rel < roulette_share) & np.isfinite(est)
-                p = np.clip(rel / roulette_share, 1e-12, 1.0)
-                drawn = np.zeros(kp.shape, dtype=bool)
-                drawn[minor] = rng.random(int(minor.sum())) < p[minor]
-                n_roulette[0] += int(minor.sum())
-                n_roulette[1] += int((minor & drawn).sum())
-                weight[s:e] = np.where(minor & drawn, 1.0 / p, 1.0)
-                kp = kp & (~minor | drawn)
+                r, c, p, drawn = _roulette(kp, est, roulette_share, rng)
+                n_roulette[0] += len(r)
+                n_roulette[1] += int(drawn.sum())
+                weight[s + r[drawn], c[drawn]] = 1.0 / p[drawn]
+                kp[r[~drawn], c[~drawn]] = False
             keep[s:e] = kp
     dark = np.array([m.flux_lm == 0 for m in models], dtype=bool)
     keep[:, dark] = False
@@ -632,12 +662,12 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
         evaluated += run(fail[a], j2)
         keep[fail[a], j2] = True
         skipped[fail[a], j2] = 0.0
-        Esum = E.sum(axis=1)
-    S = skipped.sum(axis=1)
+        Esum[fail] = E[fail].sum(axis=1)  # only these rows changed (full passes over P x J cost)
+        S[fail] = skipped[fail].sum(axis=1)
     pos = Esum > 0
     achieved = float((S[pos] / Esum[pos]).max()) if pos.any() else 0.0
-    culled = ~keep
-    report = CullReport(tol, skipped, culled.sum(axis=1), (culled & (skipped > 0)).sum(axis=1), achieved,
+    # a kept pair's skipped bound is 0, so the culled pairs with a positive bound are those with one
+    report = CullReport(tol, skipped, J - np.count_nonzero(keep, axis=1), np.count_nonzero(skipped > 0, axis=1), achieved,
                         evaluated, P * J, len(fail), roulette_share, n_roulette[0], n_roulette[1], roulette_var)
     return E, near, err, exact, qbound, report
 
