@@ -53,8 +53,8 @@ _MAX_RESTARTS = 8
 
 def _weighted(problem: RadiosityProblem) -> sp.csr_array:
     F = problem.F
-    rows = np.repeat(np.arange(problem.n_patches), np.diff(F.indptr))
-    return sp.csr_array((F.data * problem.areas[rows], F.indices, F.indptr), shape=F.shape)
+    row_areas = np.repeat(np.asarray(problem.areas, dtype=np.float64), np.diff(F.indptr))  # A_i of each entry
+    return sp.csr_array((F.data * row_areas, F.indices, F.indptr), shape=F.shape)
 
 
 def reciprocity_defect(problem: RadiosityProblem) -> float:
@@ -84,8 +84,15 @@ def reciprocity_defect(problem: RadiosityProblem) -> float:
     if G.nnz == 0:
         value = 0.0
     else:
-        D = (G - G.T).tocsr()
-        value = float(np.abs(D.data).max() / np.abs(G.data).max()) if D.nnz else 0.0
+        GT = G.T.tocsr()  # G^T, indices sorted
+        if (G.has_canonical_format and np.array_equal(GT.indptr, G.indptr)
+                and np.array_equal(GT.indices, G.indices)):  # a symmetric pattern: entry by entry
+            diff = np.abs(G.data - GT.data)
+            top = float(diff.max())
+            value = top / float(np.abs(G.data).max()) if top > 0 else 0.0
+        else:
+            D = (G - G.T).tocsr()
+            value = float(np.abs(D.data).max() / np.abs(G.data).max()) if D.nnz else 0.0
     try:
         F._luxsim_reciprocity_defect = (F.data, np.array(problem.areas, copy=True), value)
     except AttributeError:  # a matrix type without attributes: computed every time
