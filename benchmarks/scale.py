@@ -43,9 +43,10 @@ def _rss_mib() -> float:
 
 
 def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
-    """Raw embreex closest-hit rate on the front patches: one Embree call, one thread, and
-    (when available) the threaded caster -- rays from random patch centroids in cosine
-    directions, float32 arrays prepared outside the timing."""
+    """Raw embreex closest-hit rate on the front patches: one Embree call, one thread; one call
+    per thread on all threads at once; and (when available) the threaded caster -- rays from
+    random patch centroids in random hemisphere directions, float32 arrays prepared outside the
+    timing.  The raw rates are the best of three (noise on a shared machine only slows them)."""
     from embreex import rtcore_scene as rtcs
     from embreex.mesh_construction import TriangleMesh
 
@@ -61,9 +62,16 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     d /= np.linalg.norm(d, axis=1)[:, None]
     d = np.where((np.einsum("ij,ij->i", d, n) < 0)[:, None], -d, d).astype(np.float32)
     scene.run(o[:1000], d[:1000], output=1)  # warm-up
-    t0 = time.perf_counter()
-    scene.run(o, d, output=1)
-    one = rays / (time.perf_counter() - t0)
+
+    def best_of_3(cast) -> float:  # the yardstick: the fastest of three (a shared machine only slows it)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            cast()
+            times.append(time.perf_counter() - t0)
+        return rays / min(times)
+
+    one = best_of_3(lambda: scene.run(o, d, output=1))
     out = {"raw_embree_1thread_rays_per_s": one}
     # raw embreex on every core: the same rays cut in one contiguous part per thread, one
     # scene.run per part, all parts at once (embreex releases the GIL): the yardstick "using
@@ -73,9 +81,8 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     k = max(1, os.cpu_count() or 1)
     cuts = np.linspace(0, rays, k + 1).astype(int)
     with ThreadPoolExecutor(max_workers=k) as ex:
-        t0 = time.perf_counter()
-        list(ex.map(lambda ab: scene.run(o[ab[0]:ab[1]], d[ab[0]:ab[1]], output=1), zip(cuts[:-1], cuts[1:])))
-        out["raw_embree_all_threads_rays_per_s"] = rays / (time.perf_counter() - t0)
+        out["raw_embree_all_threads_rays_per_s"] = best_of_3(lambda: list(ex.map(
+            lambda ab: scene.run(o[ab[0]:ab[1]], d[ab[0]:ab[1]], output=1), zip(cuts[:-1], cuts[1:]))))
     out["raw_threads"] = k
     try:
         from luxsim.raycast import RayCaster
