@@ -164,7 +164,7 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     d, sweeps = balance_symmetric(G, target, rtol=rtol, max_steps=iterations)
     # diag(1/A) D G D, entry by entry: (d_i / A_i) G_ij d_j (the products' own order)
     scale_rows = (1.0 / np.where(A > 0, A, 1.0)) * d
-    out = sp.csr_matrix(((scale_rows[np.repeat(np.arange(len(d)), np.diff(G.indptr))] * G.data) * d[G.indices],
+    out = sp.csr_matrix(((np.repeat(scale_rows, np.diff(G.indptr)) * G.data) * d[G.indices],
                          G.indices.copy(), G.indptr.copy()), shape=G.shape)
     out.eliminate_zeros()
     after = np.asarray(out.sum(axis=1)).ravel()

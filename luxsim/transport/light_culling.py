@@ -409,12 +409,11 @@ MINOR_SHARE = 0.25
 MINOR_CLASSES = 2
 
 
-def share_of_largest(estimates: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
-    """Each pair's estimate (P, J) over its receiver's largest (of the pairs ``among``, default
-    all), dimensionless; 1 where the receiver's largest is 0."""
+def share_of_largest(estimates: np.ndarray) -> np.ndarray:
+    """Each pair's estimate (P, J) over its receiver's largest, dimensionless; 1 where the
+    receiver's largest is 0 (the roulette's version over the kept pairs only: :func:`_roulette`)."""
     est = np.asarray(estimates, dtype=np.float64)
-    pool = est if among is None else np.where(among, est, 0.0)
-    top = pool.max(axis=1, keepdims=True) if est.shape[1] else np.zeros((len(est), 1))
+    top = est.max(axis=1, keepdims=True) if est.shape[1] else np.zeros((len(est), 1))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(top > 0, est / np.where(top > 0, top, 1.0), 1.0)
 
@@ -447,8 +446,8 @@ def _roulette(kept: np.ndarray, estimates: np.ndarray, share: float, rng: np.ran
     A kept pair whose estimate is ``rel < share`` of its receiver's largest kept one (finite
     estimates only; ``rel = 1`` where that largest is 0) is a minor pair: evaluated with
     probability ``p = clip(rel / share, 1e-12, 1)``, one uniform draw of ``rng`` per minor pair in
-    row-major order.  Works on the kept pairs only (a few dozen of hundreds per receiver), as
-    :func:`share_of_largest` would on the dense rows.
+    row-major order.  Works on the kept pairs only (a few dozen of hundreds per receiver), not on
+    the dense rows: the same draws.
 
     Returns
     -------
