@@ -44,17 +44,40 @@ class Terminated(BaseException):
 _SIGTERM_SEEN = [False]
 
 
-def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM subprocess test
+#: How long after a SIGTERM that landed in a finaliser or an import it is sent again, in seconds:
+#: long enough for the finaliser (and the hook) to return, short against any stage of a solve.
+RESEND_DELAY_S = 0.02
+
+
+def _resend_sigterm() -> None:
+    """Send SIGTERM to this process again in :data:`RESEND_DELAY_S` (a daemon timer)."""
+    resend = threading.Timer(RESEND_DELAY_S, os.kill, (os.getpid(), signal.SIGTERM))
+    resend.daemon = True
+    resend.start()
+
+
+def _in_import(frame) -> bool:
+    """Whether ``frame`` or a caller runs the import machinery (``<frozen importlib._bootstrap>``)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM subprocess tests
     _SIGTERM_SEEN[0] = True
+    if _in_import(frame):
+        # USD imports its Python modules from C++ (Tf's script-module loader): an exception raised
+        # there is printed as a warning with its traceback and dropped, and the run goes on (CI
+        # caught it once).  An import is short: the signal is sent again a moment later.
+        _resend_sigterm()
+        return
     raise Terminated()
 
 
 #: The ``sys.unraisablehook`` that :func:`install_sigterm` wrapped (restored by :func:`restore_sigterm`).
 _PREVIOUS_UNRAISABLEHOOK = [None]
-
-#: How long after a SIGTERM that landed in a finaliser it is sent again, in seconds: long enough for
-#: the finaliser (and the hook) to return, short against any stage of a solve.
-RESEND_DELAY_S = 0.02
 
 
 def _on_unraisable(hook_args) -> None:
@@ -63,9 +86,7 @@ def _on_unraisable(hook_args) -> None:
     traceback and drops it, and the run would go on as if nothing had been asked.  Instead: nothing
     printed, and the signal sent again a moment later, so it lands in the running code."""
     if isinstance(hook_args.exc_value, Terminated):
-        resend = threading.Timer(RESEND_DELAY_S, os.kill, (os.getpid(), signal.SIGTERM))
-        resend.daemon = True
-        resend.start()
+        _resend_sigterm()
         return
     (_PREVIOUS_UNRAISABLEHOOK[0] or sys.__unraisablehook__)(hook_args)
 

@@ -84,6 +84,44 @@ sys.exit(guard.run_guarded(job))
 """
 
 
+_IMPORT_SCRIPT = r"""
+import os, pathlib, signal, sys, tempfile, time, traceback
+from luxsim_cli import guard
+
+folder = pathlib.Path(tempfile.mkdtemp())
+(folder / "slow_module.py").write_text(
+    "import os, signal, time\n"
+    "os.kill(os.getpid(), signal.SIGTERM)  # the signal lands while this module is imported\n"
+    "time.sleep(0.05)\n")
+sys.path.insert(0, str(folder))
+
+def job():
+    try:  # as USD's C++ module loader does: print what the import raised, and go on
+        import slow_module  # noqa: F401
+    except BaseException:
+        traceback.print_exc()
+    for _ in range(200):  # the run goes on; the re-sent signal must stop it here
+        time.sleep(0.01)
+    print("ran to the end", file=sys.stderr)
+    return 0
+
+previous = guard.install_sigterm()
+sys.exit(guard.run_guarded(job))
+"""
+
+
+def test_sigterm_during_an_import_terminates_without_a_traceback():
+    """A SIGTERM that arrives while a module is imported by a loader that prints and drops what
+    the import raised (USD's Tf script-module loader, run from C++: CI once printed its
+    "Error loading lib ar's module ... Traceback ... Terminated" and the run went on) is sent again
+    after the import: the run ends with 143 and one line."""
+    r = subprocess.run([sys.executable, "-c", _IMPORT_SCRIPT], capture_output=True, text=True, timeout=60)
+    assert "Traceback" not in r.stderr, r.stderr
+    assert "ran to the end" not in r.stderr, r.stderr
+    assert r.returncode == guard.EXIT_TERMINATED == 143, (r.returncode, r.stderr)
+    assert r.stderr.strip() == "luxsim: terminated (SIGTERM)", r.stderr
+
+
 def test_sigterm_in_a_finaliser_still_terminates_without_a_traceback():
     """A SIGTERM that arrives while a finaliser runs (CI once caught one in matplotlib's weakref
     callback: "Exception ignored ... Traceback ... Terminated", and the run went on) ends the run
