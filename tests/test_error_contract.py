@@ -62,18 +62,14 @@ def test_a_solve_that_does_not_converge_exits_3_and_says_so(room, tmp_path):
     assert res["solver"]["converged"] is False
 
 
-_FINALISER_SCRIPT = r"""
-import os, signal, sys, time
+#: A job that receives a SIGTERM where it would be dropped (``{trigger}``, set up by ``{setup}``),
+#: then goes on: the re-sent signal must stop it in the loop, before "ran to the end".
+_DROPPED_SIGTERM_SCRIPT = r"""
+import os, pathlib, signal, sys, tempfile, time, traceback
 from luxsim_cli import guard
-
-class Slow:
-    def __del__(self):  # a finaliser (like matplotlib's weakref callbacks) the SIGTERM lands in
-        os.kill(os.getpid(), signal.SIGTERM)
-        time.sleep(0.05)
-
+{setup}
 def job():
-    obj = Slow()
-    del obj  # the Terminated raised in __del__ is one Python would print and drop
+{trigger}
     for _ in range(200):  # the run goes on; the re-sent signal must stop it here
         time.sleep(0.01)
     print("ran to the end", file=sys.stderr)
@@ -83,31 +79,40 @@ previous = guard.install_sigterm()
 sys.exit(guard.run_guarded(job))
 """
 
+_FINALISER_SETUP = r"""
+class Slow:
+    def __del__(self):  # a finaliser (like matplotlib's weakref callbacks) the SIGTERM lands in
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)
+"""
+_FINALISER_TRIGGER = r"""
+    obj = Slow()
+    del obj  # the Terminated raised in __del__ is one Python would print and drop
+"""
 
-_IMPORT_SCRIPT = r"""
-import os, pathlib, signal, sys, tempfile, time, traceback
-from luxsim_cli import guard
-
+_IMPORT_SETUP = r"""
 folder = pathlib.Path(tempfile.mkdtemp())
 (folder / "slow_module.py").write_text(
     "import os, signal, time\n"
     "os.kill(os.getpid(), signal.SIGTERM)  # the signal lands while this module is imported\n"
     "time.sleep(0.05)\n")
 sys.path.insert(0, str(folder))
-
-def job():
+"""
+_IMPORT_TRIGGER = r"""
     try:  # as USD's C++ module loader does: print what the import raised, and go on
         import slow_module  # noqa: F401
     except BaseException:
         traceback.print_exc()
-    for _ in range(200):  # the run goes on; the re-sent signal must stop it here
-        time.sleep(0.01)
-    print("ran to the end", file=sys.stderr)
-    return 0
-
-previous = guard.install_sigterm()
-sys.exit(guard.run_guarded(job))
 """
+
+
+def _assert_terminated_in_one_line(setup: str, trigger: str) -> None:
+    script = _DROPPED_SIGTERM_SCRIPT.format(setup=setup, trigger=trigger)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
+    assert "ran to the end" not in r.stderr, r.stderr
+    assert r.returncode == guard.EXIT_TERMINATED == 143, (r.returncode, r.stderr)
+    assert r.stderr.strip() == "luxsim: terminated (SIGTERM)", r.stderr
 
 
 def test_sigterm_during_an_import_terminates_without_a_traceback():
@@ -115,19 +120,11 @@ def test_sigterm_during_an_import_terminates_without_a_traceback():
     the import raised (USD's Tf script-module loader, run from C++: CI once printed its
     "Error loading lib ar's module ... Traceback ... Terminated" and the run went on) is sent again
     after the import: the run ends with 143 and one line."""
-    r = subprocess.run([sys.executable, "-c", _IMPORT_SCRIPT], capture_output=True, text=True, timeout=60)
-    assert "Traceback" not in r.stderr, r.stderr
-    assert "ran to the end" not in r.stderr, r.stderr
-    assert r.returncode == guard.EXIT_TERMINATED == 143, (r.returncode, r.stderr)
-    assert r.stderr.strip() == "luxsim: terminated (SIGTERM)", r.stderr
+    _assert_terminated_in_one_line(_IMPORT_SETUP, _IMPORT_TRIGGER)
 
 
 def test_sigterm_in_a_finaliser_still_terminates_without_a_traceback():
     """A SIGTERM that arrives while a finaliser runs (CI once caught one in matplotlib's weakref
     callback: "Exception ignored ... Traceback ... Terminated", and the run went on) ends the run
     with 143 and one line, within a moment."""
-    r = subprocess.run([sys.executable, "-c", _FINALISER_SCRIPT], capture_output=True, text=True, timeout=60)
-    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
-    assert "ran to the end" not in r.stderr, r.stderr
-    assert r.returncode == guard.EXIT_TERMINATED == 143, (r.returncode, r.stderr)
-    assert r.stderr.strip() == "luxsim: terminated (SIGTERM)", r.stderr
+    _assert_terminated_in_one_line(_FINALISER_SETUP, _FINALISER_TRIGGER)
