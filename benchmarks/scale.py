@@ -78,19 +78,18 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
     # both cores" of the form-factor stage's rate
     import os
     from concurrent.futures import ThreadPoolExecutor
-    k = max(1, os.cpu_count() or 1)
-    cuts = np.linspace(0, rays, k + 1).astype(int)
-    with ThreadPoolExecutor(max_workers=k) as ex:
+    n_threads = max(1, os.cpu_count() or 1)
+    cuts = np.linspace(0, rays, n_threads + 1).astype(int)
+    with ThreadPoolExecutor(max_workers=n_threads) as ex:
         out["raw_embree_all_threads_rays_per_s"] = best_of_3(lambda: list(ex.map(
             lambda ab: scene.run(o[ab[0]:ab[1]], d[ab[0]:ab[1]], output=1), zip(cuts[:-1], cuts[1:]))))
-    out["raw_threads"] = k
+    out["raw_threads"] = n_threads
     try:
         from luxsim.raycast import RayCaster
         caster = RayCaster(corners)
-        if getattr(caster, "threads", 1) > 1:
-            t0 = time.perf_counter()
-            caster.intersect(patches.centroids_m[k], d, normals=n)
-            out["luxsim_caster_threaded_rays_per_s"] = rays / (time.perf_counter() - t0)
+        if getattr(caster, "threads", 1) > 1:  # the same rays as the raw rates (origins k)
+            out["luxsim_caster_threaded_rays_per_s"] = best_of_3(
+                lambda: caster.intersect(patches.centroids_m[k], d, normals=n))
             out["threads"] = caster.threads
     except Exception as exc:  # the benchmark reports, it does not stop
         out["caster_error"] = repr(exc)

@@ -155,7 +155,8 @@ class RayCaster:
     # ------------------------------------------------------------------ queries
     def intersect(self, origins_m: np.ndarray, directions: np.ndarray,
                   normals: np.ndarray | None = None,
-                  offset_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  offset_m: float | None = None,
+                  unit_directions: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Closest hit of each ray.
 
         Parameters
@@ -171,6 +172,9 @@ class RayCaster:
             (a caller whose rays all leave on the front pushes them itself, once per surface).
         offset_m : float, optional
             Override of the default origin offset, metres.
+        unit_directions : bool
+            The directions are unit vectors already (to their dtype's round-off, e.g. from
+            :func:`luxsim.sampling.cosine_hemisphere`): they are not normalised again.
 
         Returns
         -------
@@ -196,8 +200,11 @@ class RayCaster:
         def batch(s: int, e: int) -> None:
             ob = o[s:e] if recentred else o[s:e] - self.centre_m
             db = d[s:e]
-            norm = np.linalg.norm(db, axis=1)
-            du = db / np.where(norm > 0, norm, 1.0)[:, None]
+            if unit_directions:
+                du = db
+            else:
+                norm = np.linalg.norm(db, axis=1)
+                du = db / np.where(norm > 0, norm, 1.0)[:, None]
             res = self._scene.run(ob.astype(np.float32), du.astype(np.float32, copy=False), output=1)
             hit = res["geomID"] >= 0
             tri[s:e][hit] = res["primID"][hit]
@@ -283,13 +290,19 @@ def resolve_hits(patches: "Patches", triangle: np.ndarray, directions: np.ndarra
     tri = np.asarray(triangle)
     out = np.full(len(tri), -1, dtype=np.int64)
     hit = tri >= 0
-    t = tri[hit]
+    every = bool(hit.all())
+    t = tri if every else tri[hit]
+    d = np.asarray(directions)
+    d = d if every else d[hit]
     element_patch = getattr(patches, "element_patch", None)
+    normals = patches.element_normals if element_patch is not None else patches.normals
+    if d.dtype == np.float32:  # the side in the directions' own precision (half the gathered bytes)
+        normals = normals.astype(np.float32)
+    front_side = np.einsum("ij,ij->i", d, normals[t]) < 0.0
     if element_patch is not None:  # clustered patches: the caster holds their elements
-        front_side = np.einsum("ij,ij->i", directions[hit], patches.element_normals[t]) < 0.0
         t = element_patch[t]
-    else:
-        front_side = np.einsum("ij,ij->i", directions[hit], patches.normals[t]) < 0.0
     out_hit = np.where(front_side, t, patches.back_twin[t])
+    if every:
+        return out_hit.astype(np.int64, copy=False)
     out[hit] = out_hit
     return out

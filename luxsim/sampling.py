@@ -120,17 +120,19 @@ def _combine3(w0: np.ndarray, v0: np.ndarray, w1: np.ndarray, v1: np.ndarray, w2
 
     ``w*`` are (T, S) weights, ``v*`` (T, 3) vectors; the same operations in the same order as
     ``w0[..., None] * v0[:, None] + w1[..., None] * v1[:, None] + w2[..., None] * v2[:, None]``
-    (bit-identical), computed one component at a time on contiguous (T, S) planes and
-    interleaved once at the end (3x faster than the broadcast over a last axis of length 3).
+    (bit-identical), computed one component at a time on a contiguous (T, S) plane, each
+    copied into the interleaved result once (3x faster than the broadcast over a last axis of
+    length 3).
     """
     dtype = np.result_type(w0, v0)
-    planes = np.empty((3,) + np.shape(w0), dtype=dtype)
+    result = np.empty(np.shape(w0) + (3,), dtype=dtype)
+    plane = np.empty(np.shape(w0), dtype=dtype)
     tmp = np.empty(np.shape(w0), dtype=dtype)
     for c in range(3):  # the three components, not a loop over items
-        out = planes[c]
-        np.multiply(w0, v0[:, c, None], out=out)
+        np.multiply(w0, v0[:, c, None], out=plane)
         np.multiply(w1, v1[:, c, None], out=tmp)
-        out += tmp
+        plane += tmp
         np.multiply(w2, v2[:, c, None], out=tmp)
-        out += tmp
-    return np.ascontiguousarray(np.moveaxis(planes, 0, -1))
+        plane += tmp
+        result[..., c] = plane  # interleaved one component at a time
+    return result

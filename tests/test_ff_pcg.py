@@ -43,3 +43,57 @@ def test_balance_symmetric_reaches_its_targets_with_own_cg():
     got = d * (G @ d)
     assert np.max(np.abs(got - area) / area) < 1e-12
     assert steps > 8  # past the fixed-point warm-up: the CG steps were exercised
+
+
+def _sampled(n: int, seed: int, empty: tuple[int, ...] = ()) -> sp.csr_matrix:
+    """A sampled-like F: non-negative, not reciprocal, rows < 1; rows and columns ``empty`` empty."""
+    F = sp.random(n, n, density=0.08, random_state=seed, format="lil")
+    for k in empty:
+        F[k, :] = 0
+        F[:, k] = 0
+    F = F.tocsr()
+    F.eliminate_zeros()
+    rows = np.asarray(F.sum(axis=1)).ravel()
+    return sp.csr_matrix(sp.diags(0.9 / np.where(rows > 0, rows, 1.0)) @ F)
+
+
+def test_symmetric_estimate_is_the_inverse_variance_combination_and_exactly_symmetric():
+    """G_ij = A_i A_j (F_ij + F_ji) / (A_i + A_j), computed densely (the weighting's closed form)."""
+    from luxsim.transport.ff_correction import _symmetric_estimate
+    F = _sampled(120, 11)
+    A = np.random.default_rng(12).uniform(1e-3, 5.0, 120)
+    G = _symmetric_estimate(F, A, "variance")
+    D = F.toarray()
+    expected = np.outer(A, A) * (D + D.T) / np.add.outer(A, A)
+    np.testing.assert_allclose(G.toarray(), expected, rtol=1e-14, atol=0)
+    assert abs(G - G.T).max() == 0.0  # symmetric bit for bit: the balancing relies on it
+    assert G.has_canonical_format
+
+
+def test_submatrix_of_the_rows_kept_equals_fancy_indexing():
+    """Left-out rows that are empty: the copy-free path; a left-out row with entries: the general
+    one.  Both must equal ``G[idx][:, idx]`` exactly."""
+    from luxsim.transport.ff_correction import _principal_submatrix, _symmetric_estimate
+    A = np.random.default_rng(13).uniform(0.1, 2.0, 80)
+    G = _symmetric_estimate(_sampled(80, 14, empty=(3, 40, 79)), A, "variance")
+    for left_out in ((3, 40, 79), (3, 5, 40)):  # 5 has entries: general path
+        keep = np.ones(80, bool)
+        keep[list(left_out)] = False
+        idx = np.flatnonzero(keep)
+        got, want = _principal_submatrix(G, keep, idx), G[idx][:, idx].tocsr()
+        assert got.shape == want.shape
+        assert np.array_equal(got.toarray(), want.toarray())
+
+
+def test_balance_leaves_empty_and_dark_rows_at_zero_and_meets_the_rest():
+    from luxsim.transport.ff_correction import _symmetric_estimate
+    A = np.random.default_rng(15).uniform(0.01, 10.0, 150)
+    G = _symmetric_estimate(_sampled(150, 16, empty=(0, 77)), A, "variance")
+    target = A.copy()
+    target[9] = 0.0  # a row with entries but nothing to reach
+    d, _ = balance_symmetric(G, target, rtol=1e-12)
+    assert d[0] == d[77] == d[9] == 0.0
+    live = target > 0
+    live[[0, 77]] = False
+    got = d * (G @ d)
+    assert np.max(np.abs(got[live] - target[live]) / target[live]) < 1e-12

@@ -40,3 +40,47 @@ def test_solve_identical_with_one_and_two_threads(monkeypatch):
         out.append((r.grids[0].illuminance_lux, r.internals["radiosity_lm_m2"]))
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_unit_directions_are_traced_as_given_and_hit_what_normalised_ones_hit():
+    rng = np.random.default_rng(2)
+    caster = RayCaster(_soup(rng), threads=2)
+    o = rng.uniform(-3, 3, (200_000, 3))
+    d = rng.normal(size=(200_000, 3))
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)  # unit to float32 round-off
+    t_norm, dist_norm = caster.intersect(o, 3.0 * d)  # normalised by the caster: distances in metres
+    t_unit, dist_unit = caster.intersect(o, d, unit_directions=True)
+    assert (t_norm >= 0).mean() > 0.2
+    same = t_norm == t_unit  # a ray through an edge may pick the other triangle after a 1-ulp change
+    assert same.mean() > 0.9999
+    hit = same & (t_norm >= 0)
+    # float32 tracing: a grazing hit moves by ~1e-5 m when its direction moves by 1 ulp
+    np.testing.assert_allclose(dist_unit[hit], dist_norm[hit], rtol=1e-5, atol=1e-4)
+
+
+def test_resolve_hits_in_float32_picks_the_side_float64_picks():
+    """The side of each hit from float32 directions and normals equals the float64 answer for
+    every ray that is not within 1e-5 of grazing; misses stay -1 (both code paths: all hit, some miss)."""
+    from types import SimpleNamespace
+
+    from luxsim.raycast import resolve_hits
+    rng = np.random.default_rng(3)
+    n_patch = 500
+    nrm = rng.normal(size=(n_patch, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    patches = SimpleNamespace(normals=nrm, back_twin=np.where(rng.random(n_patch) < 0.5, -1, rng.integers(0, n_patch, n_patch)),
+                              element_patch=None)
+    d64 = rng.normal(size=(100_000, 3))
+    d64 /= np.linalg.norm(d64, axis=1, keepdims=True)
+    for miss_share in (0.0, 0.3):
+        tri = rng.integers(0, n_patch, 100_000)
+        tri[rng.random(100_000) < miss_share] = -1
+        cos = np.einsum("ij,ij->i", d64, nrm[tri.clip(0)])
+        # the definition: a ray arriving against the normal hits the front, else the back twin
+        want = np.where(tri < 0, -1, np.where(cos < 0, tri, patches.back_twin[tri.clip(0)]))
+        np.testing.assert_array_equal(resolve_hits(patches, tri, d64), want)
+        got = resolve_hits(patches, tri, d64.astype(np.float32))
+        graze = np.abs(cos) < 1e-5
+        assert (want[tri < 0] == -1).all() and (got[tri < 0] == -1).all()
+        np.testing.assert_array_equal(got[~graze], want[~graze])
+        assert got.dtype == np.int64 and (want[tri >= 0] >= 0).any() and (want[tri >= 0] == -1).any()

@@ -220,10 +220,18 @@ def _facing(patches: Patches, i: np.ndarray, j: np.ndarray, eps_m: float) -> np.
     (necessary for F_ij > 0), for paired rows."""
     C = patches.corners_m
     n = patches.normals
-    Ci, Cj = C[i], C[j]  # gathered once each (K, 3, 3)
-    a = (np.einsum("kx,kcx->kc", n[i], Cj - Ci[:, :1]) > eps_m).any(axis=1)
-    b = (np.einsum("kx,kcx->kc", n[j], Ci - Cj[:, :1]) > eps_m).any(axis=1)
-    return a & b
+    out = np.empty(len(i), dtype=bool)
+    for s in range(0, len(i), _FACING_CHUNK):  # chunks of pairs: the gathered corners stay in cache
+        ii, jj = i[s:s + _FACING_CHUNK], j[s:s + _FACING_CHUNK]
+        Ci, Cj = C[ii], C[jj]  # gathered once each (k, 3, 3)
+        a = (np.einsum("kx,kcx->kc", n[ii], Cj - Ci[:, :1]) > eps_m).any(axis=1)
+        b = (np.einsum("kx,kcx->kc", n[jj], Ci - Cj[:, :1]) > eps_m).any(axis=1)
+        out[s:s + _FACING_CHUNK] = a & b
+    return out
+
+
+#: Pairs per chunk of :func:`_facing`.
+_FACING_CHUNK = 1 << 15
 
 
 def neighbour_pairs(patches: Patches, rings: int = 1) -> tuple[np.ndarray, np.ndarray]:

@@ -96,18 +96,21 @@ def _symmetric_estimate(F: sp.csr_matrix, A: np.ndarray, weighting: str) -> sp.c
     resolve the pair far better.  ``"mean"``: G = (A F + (A F)^T) / 2.
     """
     if weighting == "variance":
-        if not F.has_canonical_format:  # sorted and unique: then F + F^T is too, without a sort
+        if not F.has_canonical_format:  # sorted and unique: then M + M^T is too, without a sort
             F = F.copy()
             F.sum_duplicates()
-        H = F + F.T.tocsr()
+        # the weight w_ij = A_i A_j / (A_i + A_j) is symmetric, so G = M + M^T with M = w o F:
+        # weighted on F's entries, half of those of G
+        w = np.repeat(A, np.diff(F.indptr))  # A of each entry's row, A[c] of its column
+        Ac = A[F.indices]
+        den = np.maximum(w + Ac, 1e-300)
+        w *= Ac
+        w /= den
+        w *= F.data
+        M = sp.csr_matrix((w, F.indices, F.indptr), shape=F.shape)
+        H = M + M.T.tocsr()
         if not H.has_canonical_format:
             H.sum_duplicates()
-        Ar = np.repeat(A, np.diff(H.indptr))  # A of each entry's row, A[c] of its column
-        Ac = A[H.indices]
-        den = np.maximum(Ar + Ac, 1e-300)
-        Ar *= Ac
-        Ar /= den
-        H.data = H.data * Ar
         return H
     if weighting == "mean":
         G = sp.diags(A) @ F
@@ -246,6 +249,21 @@ def _pcg(matvec, inv_diag: np.ndarray, b: np.ndarray, rtol: float, maxiter: int)
     return x
 
 
+def _principal_submatrix(G: sp.csr_matrix, keep: np.ndarray, idx: np.ndarray) -> sp.csr_matrix:
+    """G[idx][:, idx] of a structurally symmetric G; without copying or searching the entries
+    when every left-out row is empty (then, by the symmetry, so is every left-out column)."""
+    lengths = np.diff(G.indptr)
+    if lengths[~keep].any():
+        return G[idx][:, idx].tocsr()
+    new_index = np.full(G.shape[1], -1, dtype=G.indices.dtype)
+    new_index[idx] = np.arange(len(idx), dtype=G.indices.dtype)
+    indices = new_index[G.indices]
+    if (indices < 0).any():  # not structurally symmetric after all: the general way
+        return G[idx][:, idx].tocsr()
+    indptr = np.concatenate([[0], np.cumsum(lengths[idx])]).astype(G.indptr.dtype)
+    return sp.csr_matrix((G.data, indices, indptr), shape=(len(idx), len(idx)))
+
+
 def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12, max_steps: int = 200,
                       warm_sweeps: int = 8) -> tuple[np.ndarray, int]:
     """Positive d with d_i (G d)_i = t_i for a symmetric non-negative G (symmetric matrix balancing).
@@ -283,17 +301,20 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
     """
     t_all = np.asarray(target, dtype=np.float64)
     d = np.zeros(len(t_all))
-    idx = np.flatnonzero((np.asarray(G.sum(axis=1)).ravel() > 0) & (t_all > 0))
+    G = G.tocsr()
+    keep = (np.asarray(G.sum(axis=1)).ravel() > 0) & (t_all > 0)
     # a row whose every partner was left out cannot reach its target: leave it out too (with every
-    # row in, each has a partner: its row sum is > 0)
-    while 0 < len(idx) < len(t_all):
-        alive = np.asarray(G[idx][:, idx].sum(axis=1)).ravel() > 0
-        if alive.all():
+    # row in, each has a partner: its row sum is > 0).  G >= 0, so a row's sum over the kept
+    # columns is G @ keep.
+    while 0 < keep.sum() < len(t_all):
+        alive = keep & (G @ keep.astype(np.float64) > 0)
+        if np.array_equal(alive, keep):
             break
-        idx = idx[alive]
+        keep = alive
+    idx = np.flatnonzero(keep)
     if not len(idx):
         return d, 0
-    Gs = G.tocsr() if len(idx) == len(t_all) else G[idx][:, idx].tocsr()
+    Gs = G if len(idx) == len(t_all) else _principal_submatrix(G, keep, idx)
     t = t_all[idx]
     x = np.ones(len(idx))
     steps = 0
@@ -314,8 +335,10 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
         if err < rtol:
             break
         dg = Gx / x
+        # the forcing term: err (quadratic convergence), but no tighter than the step needs to
+        # land within rtol (the new error is about forcing x err): the last step's CG stops early
         delta = _pcg(lambda v, dg=dg: dg * v + Gs @ v, 1.0 / (dg + diag_G), t / x - Gx,
-                     rtol=min(0.1, max(err, 1e-14)), maxiter=200)
+                     rtol=min(0.1, max(err, 0.1 * rtol / err, 1e-14)), maxiter=200)
         neg = delta < 0
         alpha = min(1.0, 0.95 * float(np.min(x[neg] / -delta[neg]))) if neg.any() else 1.0
         x_new = x + alpha * delta

@@ -47,7 +47,7 @@ from ..cluster import rotate_directions
 from ..mesh import Patches, patch_points
 from ..seeds import require_rng
 from ..raycast import RayCaster, resolve_hits
-from ..sampling import cosine_hemisphere
+from ..sampling import cosine_hemisphere, points_on_triangles
 from .ff_analytic import analytic_raw, near_field_form_factors
 from .ff_correction import FormFactorCorrection, correct_form_factors, enforce_reciprocity
 from .hemicube import hemicube_pixel_count, hemicube_raw
@@ -138,16 +138,20 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
     for s in range(0, N, per_chunk):  # a few chunks of (patches x rays)
         e = min(s + per_chunk, N)
         m = e - s
-        origins, nrm = patch_points(patches, s, e, n, rng)  # on the real surface, its normal there
-        origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
+        # every ray leaves on the front of the surface it starts on: pushed off it once, here
+        if patches.clustered:
+            origins, nrm = patch_points(patches, s, e, n, rng)  # on the real surface, its normal there
+            origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
+            origins += caster.offset_m * nrm
+        else:  # the same draws on the patch's triangle pushed off along its normal
+            lifted = patches.corners_m[s:e] + caster.offset_m * patches.normals[s:e, None, :]
+            origins = points_on_triangles(lifted, n, rng).reshape(-1, 3)
         # float32 directions (Embree's precision), their strata in a random order per patch:
         # decorrelated from the point strata
         dirs = cosine_hemisphere(patches.normals[s:e], n, rng, shuffle=True, dtype=np.float32).reshape(-1, 3)
         if patches.clustered:  # a cluster's members: cosine about each member's own normal
             dirs = rotate_directions(dirs, np.repeat(patches.normals[s:e], n, axis=0), nrm)
-        # every ray leaves on the front of the surface it starts on: pushed off it once, here
-        origins += caster.offset_m * nrm
-        tri, _ = caster.intersect(origins, dirs)
+        tri, _ = caster.intersect(origins, dirs, unit_directions=True)  # patch normals are unit
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), n)
         ok = (j >= 0) & (j != i + s)
@@ -285,7 +289,7 @@ def apply_near_field(raw: sp.spmatrix, patches: Patches, rings: int = 1,
         near_new = np.asarray(values.sum(axis=1)).ravel()
         far_sum = np.asarray(far.sum(axis=1)).ravel()
         scale = np.divide(np.maximum(S - near_new, 0.0), far_sum, out=np.ones(N), where=far_sum > 0)
-        far = (sp.diags(scale) @ far).tocsr()
+        far.data *= np.repeat(scale, np.diff(far.indptr))  # diag(scale) far, in place
     out = (far + values).tocsr()
     out.eliminate_zeros()
     return out, int(len(r))
@@ -469,7 +473,11 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
         fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
                                   near_field_values=nfv)
     wa = na / (na + nb)
-    F = (wa * fa.matrix + (1 - wa) * fb.matrix).tocsr()
+    if na == nb:  # 0.5 a + 0.5 b = 0.5 (a + b) exactly (halving is exact): one pass fewer
+        F = (fa.matrix + fb.matrix).tocsr()
+        F.data *= 0.5
+    else:
+        F = (wa * fa.matrix + (1 - wa) * fb.matrix).tocsr()
     raw = wa * fa.raw_row_sums + (1 - wa) * fb.raw_row_sums
     esc = wa * fa.escape_fraction + (1 - wa) * fb.escape_fraction
     mean = FormFactors(F, raw, na + nb, fa.n_rays + fb.n_rays, esc, method="monte-carlo",
