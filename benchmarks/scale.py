@@ -12,7 +12,11 @@ shared machine CPU time is the robust measure), every stage's time and the
 peak RSS at the end of each stage (``resource.getrusage``; a stage's peak is the largest RSS
 seen up to its end), form-factor non-zeros, luminaires evaluated per receiver (patch and
 sensor, after light culling; ``-`` when the code has no culling), and the form-factor stage's
-rays/s next to the raw embreex intersect rate on the same patches.  Then the growth exponents:
+rays/s next to the raw embreex intersect rate on the same patches: ``raw1t`` one thread and
+``rawNt`` all threads on random rays from random patch centroids (the yardstick of ``ff/rawNt``),
+``castNt`` luxsim's threaded caster on those same rays, ``rawFFNt`` raw embreex on all threads on
+rays made as the form-factor stage makes them (64 per patch, consecutive patches: more coherent,
+so faster; the stage's time beyond ``rays / rawFFNt`` is its non-ray work).  Then the growth exponents:
 least-squares slope of log(time) against log(patches) for the wall time and each stage.  Medians
 of ``--runs`` runs (seeds seed .. seed + runs - 1).  Writes ``DIR/scale_<quality>.json`` and
 ``DIR/scale_<quality>.png`` (wall time and the direct stage against patches, log-log).
@@ -84,6 +88,21 @@ def raw_embree_rate(patches, rays: int = 1_000_000, seed: int = 0) -> dict:
         out["raw_embree_all_threads_rays_per_s"] = best_of_3(lambda: list(ex.map(
             lambda ab: scene.run(o[ab[0]:ab[1]], d[ab[0]:ab[1]], output=1), zip(cuts[:-1], cuts[1:]))))
     out["raw_threads"] = n_threads
+    # raw embreex on the form-factor stage's own kind of rays (64 per patch from points on it,
+    # cosine-distributed, patch after patch in mesh order: far more coherent than the random
+    # rays above, so Embree runs faster on them): 16 runs of consecutive patches spread over the mesh
+    from luxsim.sampling import cosine_hemisphere, points_on_triangles
+    per, runs = 64, 16
+    run_len = max(1, min(patches.n_front // runs, rays // (per * runs)))
+    starts = np.linspace(0, max(patches.n_front - run_len, 0), runs).astype(int)
+    sel = np.unique((starts[:, None] + np.arange(run_len)[None, :]).ravel())
+    lifted = patches.corners_m[sel] - centre + 1e-5 * patches.normals[sel, None, :]
+    of = points_on_triangles(lifted, per, rng).reshape(-1, 3).astype(np.float32)
+    df = cosine_hemisphere(patches.normals[sel], per, rng, shuffle=True, dtype=np.float32).reshape(-1, 3)
+    cf = np.linspace(0, len(of), n_threads + 1).astype(int)
+    with ThreadPoolExecutor(max_workers=n_threads) as ex:
+        out["raw_embree_ff_rays_all_threads_rays_per_s"] = best_of_3(lambda: list(ex.map(
+            lambda ab: scene.run(of[ab[0]:ab[1]], df[ab[0]:ab[1]], output=1), zip(cf[:-1], cf[1:])))) * len(of) / rays
     try:
         from luxsim.raycast import RayCaster
         caster = RayCaster(corners)
@@ -244,7 +263,7 @@ def main(argv=None) -> int:
     rows = []
     hdr = (f"{'n':>3} {'floor m2':>8} {'lum':>4} {'sensors':>7} {'patches':>8} {'wall s':>7} "
            f"{'cpu s':>7} {'dir cpu':>7} {'direct':>7} {'adapt':>6} {'ff':>7} {'gather':>6} {'solve':>6} {'peakMiB':>7} {'estMiB':>7} {'lum/patch':>9} "
-           f"{'lum/sensor':>10} {'ffMray/s':>8} {'raw1t':>6} {'rawNt':>6} {'ff/rawNt':>8} {'castNt':>6}")
+           f"{'lum/sensor':>10} {'ffMray/s':>8} {'raw1t':>6} {'rawNt':>6} {'ff/rawNt':>8} {'castNt':>6} {'rawFFNt':>7}")
     print(f"open-plan office, quality {args.quality}, {args.desk} desks, cluster_max_angle_deg "
           f"{'preset' if args.cluster_max_angle_deg is None else args.cluster_max_angle_deg}, runs {args.runs} (median), "
           f"seed {args.seed}..")
@@ -272,7 +291,8 @@ def main(argv=None) -> int:
               f"{r.get('raw_embree_1thread_rays_per_s', 0) / 1e6:>6.2f} "
               f"{r.get('raw_embree_all_threads_rays_per_s', 0) / 1e6:>6.2f} "
               f"{100 * r.get('ff_rays_per_s', 0) / max(r.get('raw_embree_all_threads_rays_per_s', 0), 1e-9):>7.0f}% "
-              f"{r.get('luxsim_caster_threaded_rays_per_s', 0) / 1e6:>6.2f}", flush=True)
+              f"{r.get('luxsim_caster_threaded_rays_per_s', 0) / 1e6:>6.2f} "
+              f"{r.get('raw_embree_ff_rays_all_threads_rays_per_s', 0) / 1e6:>7.2f}", flush=True)
     ok = [r for r in rows if "error" not in r]
     if len(ok) >= 2:
         P = [r["patches"] for r in ok]

@@ -19,7 +19,10 @@ direct          dense (receiving points x luminaires) illuminance, standard erro
                 the kept mask and the budget class), 4 B more at patch points with the roulette
                 (its weights), and the patches' mean bounds
 form factors    :func:`luxsim.transport.formfactors.estimate_form_factor_memory` (COO, CSR,
-                reciprocity correction, ray workspace) plus the two half-ray matrices kept
+                reciprocity correction, ray workspace) plus the two half-ray matrices kept;
+                with ``--solver hierarchical`` the links instead
+                (:func:`luxsim.hierarchy.estimate_hierarchy_memory`: measured links per patch
+                at the oracle's tolerance, the refinement's peak per link)
 gather          8 B per gather ray (the patch each ray hit)
 solve           ``SOLVER_VECTORS`` vectors of N x bands float64 (Krylov workspace)
 ==============  ==================================================================================
@@ -44,6 +47,7 @@ from .mesh import cluster_parts, find_parallelograms  # the mesher's own selecti
 from .quality import Quality
 from .sampling import triangle_areas
 from .scene import Scene
+from .hierarchy import DEFAULT_SAMPLES as HIERARCHY_SAMPLES, estimate_hierarchy_memory
 from .transport.formfactors import estimate_form_factor_memory
 
 __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memory_bytes", "count_patches",
@@ -156,15 +160,21 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     roulette = 4 if cull and getattr(q, "light_roulette", 0.0) > 0 else 0
     nnz_half = min(N * half, N * N)
     gather_rays = gather_rays_for(q.gather_rays, S, N * q.rays_per_patch, getattr(q, "gather_ray_share", 0.0))
+    if q.solver == "hierarchical":  # links instead of the flat matrix (docs/hierarchical.md)
+        ff_bytes, links = estimate_hierarchy_memory(N)
+        ff_rays = float(links) * HIERARCHY_SAMPLES  # at most one link sample per shadow ray
+    else:
+        ff_bytes = estimate_form_factor_memory(N, q.rays_per_patch) + 2 * (16 * nnz_half + 8 * (N + 1))
+        ff_rays = float(N) * q.rays_per_patch
     b = {
         "mesh": PATCH_BYTES * N,
         "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1),
         "direct": (17 + cull + roulette) * pts * J + (8 + (8 if cull else 0)) * N * J + (17 + cull) * S * J,
-        "form_factors": estimate_form_factor_memory(N, q.rays_per_patch) + 2 * (16 * nnz_half + 8 * (N + 1)),
+        "form_factors": ff_bytes,
         "gather": 8 * S * gather_rays,
         "solve": 8 * SOLVER_VECTORS * N * max(1, bands),
     }
-    rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": float(N) * q.rays_per_patch,
+    rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
             "sensor_direct": float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
     return MemoryEstimate(N, n_uniform, rays, {k: int(min(v, 2 ** 62)) for k, v in b.items()})
 

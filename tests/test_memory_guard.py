@@ -64,3 +64,45 @@ def test_parse_memory():
     for bad in ("lots", "-1G", "0"):
         with pytest.raises(InputError, match="--max-memory"):
             parse_memory(bad)
+
+
+def test_hierarchical_estimate_covers_the_measured_links_and_peak(tmp_path, monkeypatch):
+    """With --solver hierarchical the guard estimates the links, not the flat matrix: on the
+    issue-10 open-plan office (n = 1, one bay, draft) the estimated links bound the links the
+    oracle made, within 2x, and the estimated bytes bound the refinement's traced peak."""
+    import functools
+    import tracemalloc
+    from pathlib import Path
+
+    import luxsim.pipeline as pipeline
+    from luxsim.hierarchy import estimate_hierarchy_memory
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from openplan import build_openplan
+
+    stage = build_openplan(1, tmp_path / "openplan_1.usda")
+    seen = {}
+    original = pipeline.hierarchy_for_scene
+
+    @functools.wraps(original)
+    def traced(patches, *args, **kwargs):
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        ff, info = original(patches, *args, **kwargs)
+        seen.update(patches=patches.n, links=info.n_links, peak=tracemalloc.get_traced_memory()[1] - base)
+        return ff, info
+
+    monkeypatch.setattr(pipeline, "hierarchy_for_scene", traced)
+    tracemalloc.start()
+    try:
+        luxsim.solve(str(stage), quality="draft", solver="hierarchical", mesh_error=False, seed=1)
+    finally:
+        tracemalloc.stop()
+    est_bytes, est_links = estimate_hierarchy_memory(seen["patches"])
+    assert seen["links"] <= est_links <= 2 * seen["links"], (seen, est_links)
+    assert seen["peak"] <= est_bytes, (seen, est_bytes)
+    # the guard's form-factor stage is that estimate, and far from the flat matrix's
+    office = luxsim.read_stage(str(stage))
+    q_flat, q_hier = get_quality("draft"), get_quality("draft", solver="hierarchical")
+    hier = estimate_memory(office, q_hier, 0.5, 144)
+    assert hier.bytes_by_stage["form_factors"] == estimate_hierarchy_memory(hier.patches)[0]
+    assert hier.rays["form_factors"] > estimate_memory(office, q_flat, 0.5, 144).rays["form_factors"]

@@ -31,7 +31,7 @@ from .tree import ClusterTree, build_tree
 
 __all__ = ["hierarchical_form_factors", "HierarchicalOperator", "ClusterTree", "build_tree", "Links",
            "form_factor_bounds", "refine_links", "HierarchyInfo", "DEFAULT_EPSILON", "DEFAULT_ROUNDS",
-           "ambient_estimate"]
+           "ambient_estimate", "estimate_hierarchy_memory"]
 
 #: Oracle tolerance: a cluster link is accepted when its estimated irradiance error is at most
 #: this share of the scene's mean irradiance.
@@ -41,6 +41,43 @@ DEFAULT_ROUNDS = 3
 #: Residual tolerance of the intermediate solves that feed the oracle (the final solve uses the
 #: preset's tolerance).
 ROUND_TOLERANCE = 1e-3
+
+#: Links per patch at oracle tolerance epsilon, an upper estimate: ``LINKS_PER_PATCH_AT_5PCT *
+#: (0.05 / epsilon) ** LINKS_EPSILON_EXPONENT``.  Measured on the open-plan office at draft
+#: (docs/hierarchical.md, docs/scale.md): 17-20 per patch at 0.05, 61-73 at 0.01, 117-149 at
+#: 0.005 (n = 4, 2, 1: small rooms need the most), 242-253 at 0.002; the CIE 171 5.8 cube needs
+#: 3-20x fewer.  The estimate gives 25, 88, 151 and 307.
+LINKS_PER_PATCH_AT_5PCT = 25.0
+LINKS_EPSILON_EXPONENT = 0.78
+#: Peak traced memory of the link refinement = a fixed part (its candidate arrays are made in
+#: chunks of a fixed size) + bytes per link: fitted to the office's peaks at n = 8 (149 MiB,
+#: 240 B per link), rounded up; measured at epsilon 0.005, n = 1 / 2 / 4: 124 / 268 / 456 MiB
+#: against 211 / 293 / 586 MiB estimated from the measured links.
+HIERARCHY_FIXED_BYTES = 160 << 20
+HIERARCHY_BYTES_PER_LINK = 260
+
+
+def estimate_hierarchy_memory(n_patches: int, epsilon: float = DEFAULT_EPSILON) -> tuple[int, int]:
+    """Upper estimate of the links and of the peak memory of :func:`hierarchical_form_factors`.
+
+    Parameters
+    ----------
+    n_patches : int
+        Patches (front and back twins).
+    epsilon : float
+        Oracle tolerance (share of the mean irradiance), dimensionless.
+
+    Returns
+    -------
+    bytes : int
+        ``HIERARCHY_FIXED_BYTES + HIERARCHY_BYTES_PER_LINK * links``.
+    links : int
+        ``n_patches * LINKS_PER_PATCH_AT_5PCT * (0.05 / epsilon) ** LINKS_EPSILON_EXPONENT``
+        (measured, see the constants).
+    """
+    per_patch = LINKS_PER_PATCH_AT_5PCT * (0.05 / float(epsilon)) ** LINKS_EPSILON_EXPONENT
+    links = int(np.ceil(max(int(n_patches), 0) * per_patch))
+    return int(HIERARCHY_FIXED_BYTES + HIERARCHY_BYTES_PER_LINK * links), links
 
 
 @dataclass
