@@ -48,7 +48,7 @@ import numpy as np
 
 from .luminaires import luminaire_model, opening_subsources
 from .raycast import RayCaster
-from .scene import Luminaire, Material, Scene, SensorGrid, Surfaces
+from .scene import Luminaire, Material, Scene, Surfaces
 
 __all__ = ["guth_position_index", "ugr_from_terms", "glare_terms", "observer_results", "tabular_ugr",
            "TABULAR_ROOM", "T_OVER_R_MAX", "H_OVER_R_MAX"]

@@ -36,7 +36,7 @@ def _inputs(d: Path) -> tuple[Path, Path]:
     L.CreateRadiusAttr(0.05)
     L.GetPrim().CreateAttribute("luxsim:photometry:file", Sdf.ValueTypeNames.Asset, custom=True).Set("lamp.ies")
     UsdGeom.Xformable(L).AddTranslateOp().Set((1.0, 1.0, 2.7))
-    m = UsdShade.Material.Define(lights, "/World/Looks/Wood")
+    UsdShade.Material.Define(lights, "/World/Looks/Wood")
     tex = UsdShade.Shader.Define(lights, "/World/Looks/Wood/Tex")
     tex.CreateIdAttr("UsdUVTexture")
     tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("wood.png")

@@ -23,8 +23,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from luxsim.output_set import verify_files, verify_set
 from test_output_set import SCENE
 from test_output_sets_commands import image_attr

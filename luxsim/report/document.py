@@ -11,7 +11,6 @@ import platform
 from pathlib import Path
 
 from .._version import __version__
-from ..errors import InputError
 from ..output_set import OutputSet, check_replaceable, check_writable
 from .records import CaseResult, clean_json
 from .render import render_html, render_junit
