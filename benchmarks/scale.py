@@ -157,7 +157,7 @@ def worker(stage: str, quality: str, seed: int, light_cull: float | None = None,
         from luxsim.memory_guard import estimate_memory
         from luxsim.quality import get_quality
         est = estimate_memory(r.internals["scene"], get_quality(quality, cluster_max_angle_deg=cluster_max_angle_deg),
-                              p["edge_m"], out["sensors"])
+                              p["edge_m"], out["sensors"], n_patches=p["count"])  # what the guard's second check sees
         out["mem_estimate_MiB"] = est.total_bytes / 2 ** 20
         out["patches_estimate"] = est.patches
     except ImportError:

@@ -3,10 +3,15 @@
 :func:`estimate_memory` counts the uniform patches *exactly* without building them (the mesher's
 own rules: parallelogram pairs are gridded into ``2 ceil(|u|/h) ceil(|w|/h)`` cells, other
 triangles split into ``ceil(longest edge / h)^2``, two-sided ones get a twin), so a scene meshed
-at 1 mm is judged in milliseconds.  Adaptive subdivision is estimated, not counted: each round
-splits at most :data:`ADAPTIVE_SPLIT_SHARE` of the patches into four (measured on the open-plan
-office at ``standard``: 14-25 % per round).  From the patches, the quality knobs and the number of
-luminaires and sensors it estimates the bytes of each stage:
+at 1 mm is judged in milliseconds.  Adaptive subdivision cannot be counted before direct light
+is known, so the pipeline checks twice (:func:`check_memory`): before meshing with the uniform
+patches only (``adaptive_share=0``: the least the solve can need, so a refusal there is certain)
+and, when adaptive subdivision ran, again with its exact patch count before the direct-light and
+form-factor stages allocate anything.  Meshing, the Embree build and the subdivision's probes
+(4 points per patch, every luminaire: at most the direct stage's own arrays) are inside the first
+estimate.  Without a patch count, :func:`estimate_memory` takes :data:`ADAPTIVE_SPLIT_SHARE` per
+round (an upper guess).  From the patches, the quality knobs and the number of luminaires and
+sensors it estimates the bytes of each stage:
 
 ==============  ==================================================================================
 stage           bytes
@@ -55,7 +60,8 @@ __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memor
 
 #: Share of the available memory a solve may plan to use when no limit is given.
 DEFAULT_SHARE = 0.75
-#: Largest share of patches an adaptive round splits into four (estimate, see the module docstring).
+#: Share of patches an adaptive round splits into four when no patch count is given (an upper
+#: guess; measured on the open-plan office at ``standard``: 4.6 % at n = 4, docs/scale.md).
 ADAPTIVE_SPLIT_SHARE = 0.3
 PATCH_BYTES = 400
 EMBREE_BYTES_PER_TRIANGLE = 160
@@ -130,7 +136,9 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
     return int(min(n + n_cl, 2 ** 62))
 
 
-def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, bands: int = 1) -> MemoryEstimate:
+def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, bands: int = 1,
+                    n_patches: int | None = None, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
+                    n_uniform: int | None = None) -> MemoryEstimate:
     """Patches, rays and bytes of each stage of a solve (see the module docstring).
 
     Parameters
@@ -142,14 +150,27 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     n_sensors : int
     bands : int
         Spectral bands (an upper guess is fine; the solver's vectors scale with it).
+    n_patches : int, optional
+        The patches after adaptive subdivision, when known (exact); else estimated from the
+        uniform count and ``adaptive_share``.
+    adaptive_share : float
+        Share of the patches each adaptive round splits into four, when ``n_patches`` is not
+        given (0: the uniform mesh only).
+    n_uniform : int, optional
+        The uniform mesh's patch count, when known (else counted, :func:`count_patches`).
 
     Returns
     -------
     MemoryEstimate
     """
-    n_uniform = count_patches(scene, edge_m, cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver))
+    if n_uniform is None:
+        n_uniform = count_patches(scene, edge_m, cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method,
+                                                                   q.solver))
     n_front = n_uniform
-    N = int(n_uniform * (1.0 + 3.0 * ADAPTIVE_SPLIT_SHARE) ** q.adaptive_levels)
+    if n_patches is not None:
+        N = int(n_patches)
+    else:
+        N = int(n_uniform * (1.0 + 3.0 * float(adaptive_share)) ** q.adaptive_levels)
     J = max(1, len(scene.luminaires))
     S = int(n_sensors)
     pts = N * max(1, q.direct_points_per_patch)
@@ -220,12 +241,13 @@ def parse_memory(text: str) -> int:
 
 
 def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_memory_bytes: int | None = None,
-                 bands: int = 1) -> MemoryEstimate:
+                 bands: int = 1, n_patches: int | None = None, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
+                 n_uniform: int | None = None) -> MemoryEstimate:
     """Refuse a solve whose estimate exceeds the limit, before anything large is allocated.
 
     Parameters
     ----------
-    scene, q, edge_m, n_sensors, bands
+    scene, q, edge_m, n_sensors, bands, n_patches, adaptive_share, n_uniform
         See :func:`estimate_memory`.
     max_memory_bytes : int, optional
         Limit; default :data:`DEFAULT_SHARE` of :func:`available_memory_bytes`.
@@ -240,7 +262,8 @@ def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_me
         The estimate exceeds the limit: names ``--max-memory`` and quotes the estimate, the limit
         and the knobs that reduce it.
     """
-    est = estimate_memory(scene, q, edge_m, n_sensors, bands)
+    est = estimate_memory(scene, q, edge_m, n_sensors, bands, n_patches=n_patches, adaptive_share=adaptive_share,
+                          n_uniform=n_uniform)
     limit = int(max_memory_bytes) if max_memory_bytes is not None else int(DEFAULT_SHARE * available_memory_bytes())
     if est.total_bytes > limit:
         raise MemoryLimitError("--max-memory", (

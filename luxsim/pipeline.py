@@ -105,8 +105,10 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             light_roulette: float | None = None, gather_ray_share: float | None = None) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
-    Parameters are those of :func:`solve`.  Before meshing, :func:`luxsim.memory_guard.check_memory`
-    refuses a scene whose estimated memory exceeds ``max_memory_bytes``.
+    Parameters are those of :func:`solve`.  Before meshing (with the uniform mesh's exact patch
+    count) and after adaptive subdivision (with its exact count),
+    :func:`luxsim.memory_guard.check_memory` refuses a scene whose estimated memory exceeds
+    ``max_memory_bytes``.
 
     Returns
     -------
@@ -141,7 +143,9 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
     report("mesh", 0.1)
     edge = patch_edge_for(scene, q.patch_edge_m, q.min_divisions)
-    check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes)  # InputError before allocating
+    # InputError before allocating: the uniform mesh here (exact, the least this solve needs), the
+    # adaptive one after its subdivision (exact), before the direct light and the form factors
+    check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, adaptive_share=0.0)
     cluster_deg = cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver)  # docs/clustering.md
     patches = mesh_scene(scene, edge, cluster_deg)
     if patches.n_degenerate_skipped:
@@ -164,6 +168,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                                       ).sum(axis=1)
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
+        check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, n_patches=patches.n, n_uniform=n_uniform)
         caster = RayCaster(patches.ray_triangles())
         clock.lap("adaptive")
 

@@ -10,6 +10,7 @@ import pytest
 import luxsim
 from luxsim.errors import InputError
 from luxsim.examples import example_path
+from luxsim.luminaires.openings import with_openings
 from luxsim.memory_guard import check_memory, count_patches, estimate_memory, parse_memory
 from luxsim.mesh import mesh_scene
 from luxsim.quality import get_quality
@@ -46,7 +47,8 @@ def test_cli_refuses_a_1_mm_patch_edge_within_seconds(tmp_path):
 def test_refused_at_standard_runs_at_draft():
     sc = scene(box_surfaces((4.0, 3.0, 2.8)), [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.8]], [[0, 0, 1]])])
-    est = {name: estimate_memory(sc, get_quality(name), get_quality(name).patch_edge_m, 1).total_bytes
+    # the first check: the uniform mesh (exact count), before meshing
+    est = {name: estimate_memory(sc, get_quality(name), get_quality(name).patch_edge_m, 1, adaptive_share=0.0).total_bytes
            for name in ("draft", "standard")}
     assert est["draft"] < est["standard"]
     limit = int(np.sqrt(est["draft"] * est["standard"]))
@@ -56,6 +58,30 @@ def test_refused_at_standard_runs_at_draft():
     assert isinstance(refused.value, MemoryLimitError)  # what a --target-error loop stops on
     r = luxsim.solve(sc, quality="draft", max_memory_bytes=limit, mesh_error=False)
     assert r.grids[0].illuminance_lux[0] > 0
+
+
+def test_second_check_refuses_after_adaptive_subdivision_with_its_exact_count():
+    """The uniform mesh fits, the subdivided one does not: refused after the subdivision, before
+    the direct light and the form factors, quoting the subdivided mesh's exact patch count."""
+    # a small panel 0.7 m above the desk height: a steep footprint on the floor, so patches split
+    sc = scene(box_surfaces((4.0, 3.0, 2.8)), [rect_emitter((1.0, 1.0, 1.5), (0.3, 0.3), flux_lm=3000.0)],
+               [grid([[1.0, 1.0, 0.8]], [[0, 0, 1]])])
+    q = get_quality("standard")
+    free = luxsim.solve(sc, quality="standard", mesh_error=False)
+    n_uniform, n_adaptive = free.patches["uniform_count"], free.patches["count"]
+    assert n_adaptive > n_uniform  # the light's footprint was subdivided
+    edge = free.patches["edge_m"]
+    solved = with_openings(sc)  # what the pipeline meshes: the luminous opening is a surface too
+    first = estimate_memory(solved, q, edge, 1, adaptive_share=0.0).total_bytes
+    second = estimate_memory(solved, q, edge, 1, n_patches=n_adaptive).total_bytes
+    assert first < second
+    limit = (first + second) // 2
+    with pytest.raises(InputError, match=f"{n_adaptive:,} patches \\({n_uniform:,} before adaptive") as refused:
+        luxsim.solve(sc, quality="standard", max_memory_bytes=limit, mesh_error=False)
+    from luxsim.errors import MemoryLimitError
+    assert isinstance(refused.value, MemoryLimitError)
+    assert second < estimate_memory(solved, q, edge, 1).total_bytes  # the old single check: 30 % per round
+    assert luxsim.solve(sc, quality="standard", max_memory_bytes=second + 1, mesh_error=False).patches["count"] == n_adaptive
 
 
 def test_parse_memory():
