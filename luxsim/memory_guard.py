@@ -76,19 +76,24 @@ class MemoryEstimate:
     Attributes
     ----------
     patches : int
-        Patches after meshing (exact) and adaptive subdivision (estimated).
+        Patches after meshing (exact) and adaptive subdivision (exact when counted, else
+        estimated).
     uniform_patches : int
         Patches of the uniform mesh (exact).
     rays : dict
         Stage -> rays cast (upper estimates: every luminaire at every receiver).
     bytes_by_stage : dict
         Stage -> bytes.
+    subdivision_pending : bool
+        The estimate is of the uniform mesh, and adaptive subdivision is still to come (it can
+        only add patches).
     """
 
     patches: int
     uniform_patches: int
     rays: dict = field(default_factory=dict)
     bytes_by_stage: dict = field(default_factory=dict)
+    subdivision_pending: bool = False
 
     @property
     def total_bytes(self) -> int:
@@ -96,7 +101,10 @@ class MemoryEstimate:
 
     def describe(self) -> str:
         big = max(self.bytes_by_stage, key=self.bytes_by_stage.get)
-        return (f"{self.patches:,} patches ({self.uniform_patches:,} before adaptive subdivision), "
+        mesh = (f"{self.patches:,} patches before adaptive subdivision (which can only add more)"
+                if self.subdivision_pending else
+                f"{self.patches:,} patches ({self.uniform_patches:,} before adaptive subdivision)")
+        return (f"{mesh}, "
                 f"{self.total_bytes / _GIB:.1f} GiB estimated (largest: {big} "
                 f"{self.bytes_by_stage[big] / _GIB:.1f} GiB; form-factor rays {self.rays.get('form_factors', 0):.3g})")
 
@@ -197,7 +205,8 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     }
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
             "sensor_direct": float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
-    return MemoryEstimate(N, n_uniform, rays, {k: int(min(v, 2 ** 62)) for k, v in b.items()})
+    pending = n_patches is None and float(adaptive_share) == 0.0 and q.adaptive_levels > 0
+    return MemoryEstimate(N, n_uniform, rays, {k: int(min(v, 2 ** 62)) for k, v in b.items()}, pending)
 
 
 def available_memory_bytes() -> int:
@@ -267,7 +276,7 @@ def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_me
     limit = int(max_memory_bytes) if max_memory_bytes is not None else int(DEFAULT_SHARE * available_memory_bytes())
     if est.total_bytes > limit:
         raise MemoryLimitError("--max-memory", (
-            f"this solve would need about {est.describe()} at patch edge {edge_m:g} m, over the limit of "
+            f"this solve would need {'at least' if est.subdivision_pending else 'about'} {est.describe()} at patch edge {edge_m:g} m, over the limit of "
             f"{limit / _GIB:.1f} GiB; use a coarser preset (--quality draft), a larger --patch-edge, fewer "
             f"--rays-per-patch / --gather-rays, or raise --max-memory (default {DEFAULT_SHARE:.0%} of the "
             f"available memory)"))

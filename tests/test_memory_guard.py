@@ -56,6 +56,7 @@ def test_refused_at_standard_runs_at_draft():
         luxsim.solve(sc, quality="standard", max_memory_bytes=limit, mesh_error=False)
     from luxsim.errors import MemoryLimitError
     assert isinstance(refused.value, MemoryLimitError)  # what a --target-error loop stops on
+    assert "need at least" in str(refused.value) and "before adaptive subdivision (which can only add more)" in str(refused.value)
     r = luxsim.solve(sc, quality="draft", max_memory_bytes=limit, mesh_error=False)
     assert r.grids[0].illuminance_lux[0] > 0
 
