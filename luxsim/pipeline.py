@@ -102,13 +102,17 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             hemicube_resolution: int | None = None, sensor_shadow_rays: int | None = None,
             max_memory_bytes: int | None = None, texture_lookup: str = "prim",
             cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
-            light_roulette: float | None = None, gather_ray_share: float | None = None) -> PreparedScene:
+            light_roulette: float | None = None, gather_ray_share: float | None = None,
+            sensor_direct: bool = True) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
-    Parameters are those of :func:`solve`.  Before meshing (with the uniform mesh's exact patch
-    count) and after adaptive subdivision (with its exact count),
-    :func:`luxsim.memory_guard.check_memory` refuses a scene whose estimated memory exceeds
-    ``max_memory_bytes``.
+    Parameters are those of :func:`solve`, and ``sensor_direct``: False leaves out the sensors'
+    direct light and the escape check of the luminaires' flux (their arrays are zeros): for the
+    mesh-error companions, whose sensors' direct light is not used -- only their patches'
+    radiosity, gathered along the companions' rays (:meth:`PreparedScene.mesh_gather_lux`), is.
+    Before meshing (with the uniform mesh's exact patch count) and after adaptive subdivision
+    (with its exact count), :func:`luxsim.memory_guard.check_memory` refuses a scene whose
+    estimated memory exceeds ``max_memory_bytes``.
 
     Returns
     -------
@@ -187,13 +191,19 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         patches, scene.luminaires, caster, stage_rng(seed, "patch_direct"), q.direct_points_per_patch,
         q.emitter_subdivision, q.shadow_samples, return_bound=True, light_cull=q.light_cull, culling_out=patch_cull,
         roulette_share=q.light_roulette if len(scene.luminaires) >= ROULETTE_MIN_LUMINAIRES else 0.0)
-    sensor_direct, near, sensor_direct_err, sensor_exact, sensor_bound, sensor_cull = direct_illuminance(
-        sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"), q.emitter_subdivision,
-        q.sensor_shadow_rays, return_near_field=True, shadow_rays=q.sensor_shadow_rays, return_stderr=True,
-        return_exact=True, return_bound=True, near_field_sides=SENSOR_NEAR_FIELD_SIDES, light_cull=q.light_cull,
-        return_culling=True, minor_budgets=True)
+    if sensor_direct:
+        sensor_direct_lux, near, sensor_direct_err, sensor_exact, sensor_bound, sensor_cull = direct_illuminance(
+            sensor_pts, sensor_nrm, scene.luminaires, caster, stage_rng(seed, "sensor_direct"),
+            q.emitter_subdivision, q.sensor_shadow_rays, return_near_field=True, shadow_rays=q.sensor_shadow_rays,
+            return_stderr=True, return_exact=True, return_bound=True, near_field_sides=SENSOR_NEAR_FIELD_SIDES,
+            light_cull=q.light_cull, return_culling=True, minor_budgets=True)
+        reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
+    else:  # a mesh-error companion: its sensors' direct light and flux check are never read
+        shape = (len(sensor_pts), len(scene.luminaires))
+        sensor_direct_lux, sensor_direct_err, sensor_bound = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        near, sensor_exact, sensor_cull = np.zeros(shape, bool), np.ones(shape, bool), None
+        reached = reached_err = np.zeros(len(scene.luminaires))
     patch_cull = patch_cull[0] if patch_cull else None
-    reached, reached_err = direct_flux_by_rays(scene.luminaires, patches, caster, stage_rng(seed, "escape"))
     clock.lap("direct")
 
     report("form factors", 0.35)
@@ -220,7 +230,7 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
     return PreparedScene(
         scene=scene, quality=q, gather_rays_requested=int(requested), seed=int(seed), grids=grids, warnings=warnings, spectral=setup,
         weighting=weighting, reflectance_81=reflectance_81, patches=patches, caster=caster, form_factors=ff,
-        patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct, near_field=near, gather_hits=hits,
+        patch_direct_lux=patch_direct, sensor_direct_lux=sensor_direct_lux, near_field=near, gather_hits=hits,
         patch_edge_m=edge, timings_s=clock.timings_s, form_factor_halves=halves, n_uniform_patches=n_uniform,
         sensor_direct_stderr_lux=sensor_direct_err, direct_reached_lm=reached, direct_reached_stderr_lm=reached_err,
         sensor_direct_exact=sensor_exact, sensor_direct_bound_lux=sensor_bound, patch_direct_bound_lux=patch_bound,
@@ -358,7 +368,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
         else:  # meshes of 2h and 4h (the 4h one costs ~1/16), with the fine mesh's gather rays
             coarse_preps = tuple(prepare(scene, q, seed, bands=bands, make_default_grid=make_default_grid,
                                          patch_edge_m=k * prep.patch_edge_m, min_divisions=1, gather_ray_share=0.0,
-                                         max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
+                                         max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup,
+                                         sensor_direct=False)
                                  for k in (2.0, 4.0))
         ev_coarse = coarse_preps[0].evaluate(form_factor_error=True)
         E_4h = coarse_preps[1].mesh_gather_lux(coarse_preps[1].evaluate().solution.radiosity)

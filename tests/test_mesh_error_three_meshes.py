@@ -41,3 +41,35 @@ def test_a_solve_states_the_three_meshes():
     assert me["coarser_patch_edge_m"] == 2 * me["coarse_patch_edge_m"] and "disagree in sign" in me["method"]
     assert "four times the edge" in r.error["ci95_note"]
 
+
+
+def test_companions_without_sensor_direct_light_give_the_same_results(monkeypatch):
+    """The 2h and 4h companions skip their sensors' direct light (never read: the patch-size part
+    compares the inter-reflected light along the companions' gather rays).  Every stage draws
+    from its own stream, so the whole result -- each sensor's value, its mesh part, the
+    maintained values, the room surfaces from the 2h mesh -- must equal, bit for bit, a solve
+    whose companions do compute it."""
+    import luxsim
+    import luxsim.pipeline as pipeline
+    from luxsim.examples import example_path
+
+    path = example_path("office_en12464")  # maintenance factor, observers, cylindrical grid
+    fast = luxsim.solve(path, quality="draft", seed=3)
+    calls = []
+    prepare = pipeline.prepare
+
+    def full_companions(*args, sensor_direct=True, **kw):
+        calls.append(sensor_direct)
+        return prepare(*args, **kw)  # every prepare computes the sensors' direct light
+
+    monkeypatch.setattr(pipeline, "prepare", full_companions)
+    full = luxsim.solve(path, quality="draft", seed=3)
+    assert calls == [True, False, False]  # the fine mesh, then its two companions
+    for a, b in zip(fast.grids, full.grids):
+        assert np.array_equal(a.illuminance_lux, b.illuminance_lux)
+        assert np.array_equal(a.ci95_lux, b.ci95_lux)
+        assert np.array_equal(a.extra["ci95_mesh_lux"], b.extra["ci95_mesh_lux"])
+        assert np.array_equal(a.extra["illuminance_maintained_lux"], b.extra["illuminance_maintained_lux"])
+        assert np.array_equal(a.extra["ci95_maintained_lux"], b.extra["ci95_maintained_lux"])
+    assert fast.engineering["room_surfaces"] == full.engineering["room_surfaces"]
+    assert max(a.extra["ci95_mesh_lux"].max() for a in fast.grids) > 0  # the part is there to compare
