@@ -65,6 +65,24 @@ def subset_sensors(export, every: int) -> np.ndarray:
     return idx
 
 
+def plot(rows: list[dict], ref: np.ndarray, n: int, path: Path) -> str:
+    """Per preset, each subset sensor's |E / E_ref - 1| against its relative ci95 (log-log, with
+    the line error = ci95: a sensor above it is outside its interval, drawn ringed); one PNG."""
+    from luxsim.plot_png import ChartPoint, loglog_chart, write_png
+    charts = []
+    for w in rows:
+        E, ci = np.asarray(w["E_lux"]), np.asarray(w["ci95_lux"])
+        err = np.maximum(np.abs(E / ref - 1.0), 1e-6)
+        pts = [ChartPoint(c, e, "", marked=e > c) for c, e in zip(ci / E, err)]
+        charts.append(loglog_chart(
+            pts, title=f"open plan n = {n}, {w['preset']}: error vs Radiance against ci95 ({len(E)} sensors)",
+            xlabel="ci95 / E (luxsim)", ylabel="|E / E_Radiance - 1|", diagonal_label="error = ci95",
+            note=f"{w['coverage']:.1%} inside their ci95 (ringed: outside); Radiance: mean of its reference runs",
+            x_format=lambda v: f"{v:.2%}", y_format=lambda v: f"{v:.3%}", height=460))
+    write_png(path, np.concatenate(charts, axis=0))
+    return f"wrote {path}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2, help="bays per side (default 2: 144 m2, 8 luminaires)")
@@ -139,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         "reference_runs": [x.tolist() for x in refs], "reference_walls_s": ref_walls,
         "radiance_direct_lux": rad_direct.tolist(), "reference_run_spread": ref_noise, "rows": rows}, indent=1))
     log(f"wrote {out / 'openplan_vs_radiance.json'}")
+    log(plot(rows, ref, args.n, out / "openplan_vs_radiance.png"))
     return 0
 
 

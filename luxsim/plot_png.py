@@ -95,7 +95,8 @@ def log_ticks(lo: float, hi: float, max_ticks: int = 7) -> list[float]:
 
 
 def loglog_chart(points: Sequence[ChartPoint], *, title: str, xlabel: str, ylabel: str,
-                 hline: float | None = None, hline_label: str = "", note: str = "",
+                 hline: float | None = None, hline_label: str = "", diagonal_label: str | None = None,
+                 note: str = "",
                  x_format: Callable[[float], str] = "{:g}".format,
                  y_format: Callable[[float], str] = "{:g}".format,
                  width: int = 800, height: int = 520) -> np.ndarray:
@@ -110,6 +111,9 @@ def loglog_chart(points: Sequence[ChartPoint], *, title: str, xlabel: str, ylabe
         y value of a dashed horizontal line (e.g. a tolerance), drawn across the plot.
     hline_label : str
         Text at the right end of that line.
+    diagonal_label : str, optional
+        Given: a dashed line y = x across the plot (e.g. error = its interval), with this text at
+        its upper end; both axes then span the same decades.
     note : str
         Small text at the bottom of the picture.
     x_format, y_format : callable(float) -> str
@@ -129,6 +133,9 @@ def loglog_chart(points: Sequence[ChartPoint], *, title: str, xlabel: str, ylabe
     left, right, top, bottom = 90, width - 40, 60, height - 80
     xlo, xhi = log_range([p.x for p in points])
     ylo, yhi = log_range([p.y for p in points] + ([hline] if hline else []))
+    if diagonal_label is not None:  # one range for both axes, so that y = x is the diagonal
+        xlo = ylo = min(xlo, ylo)
+        xhi = yhi = max(xhi, yhi)
 
     def px(x: float) -> int:
         t = (math.log10(x) - math.log10(xlo)) / (math.log10(xhi) - math.log10(xlo)) if x > 0 else 0.0
@@ -157,6 +164,14 @@ def loglog_chart(points: Sequence[ChartPoint], *, title: str, xlabel: str, ylabe
             alg.render_line(buf, x, y + 1, min(x + 8, right), y + 1, _LINE)
         if hline_label:
             alg.render_text(buf, right - 6, y - 6, hline_label, 13, "", _LINE, alignx="right")
+    if diagonal_label is not None:
+        n_dash = 60
+        for k in range(0, n_dash, 2):  # dashes along y = x, equal steps in log
+            a, b = (xlo * (xhi / xlo) ** (k / n_dash), xlo * (xhi / xlo) ** ((k + 1) / n_dash))
+            alg.render_line(buf, px(a), py(a), px(b), py(b), _LINE)
+            alg.render_line(buf, px(a), py(a) + 1, px(b), py(b) + 1, _LINE)
+        if diagonal_label:
+            alg.render_text(buf, right - 6, top + 18, diagonal_label, 13, "", _LINE, alignx="right")
     for p in points:
         x, y = px(p.x), py(p.y)
         r = 7 if p.marked else 4
