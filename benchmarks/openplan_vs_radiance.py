@@ -42,6 +42,7 @@ sys.path.insert(0, str(HERE))
 
 import luxsim  # noqa: E402
 from luxsim.export.radiance import DIRECT_OPTIONS, export_radiance, run_radiance  # noqa: E402
+from luxsim.quality import get_quality  # noqa: E402
 from openplan import build_openplan  # noqa: E402
 from vs_radiance import coverage, errors  # noqa: E402
 
@@ -95,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--procs", type=int, default=2, help="rtrace processes (-n)")
     ap.add_argument("--out", default=None, help="folder for the stage, the export and openplan_vs_radiance.json")
     args = ap.parse_args(argv)
+    for flag, value in (("--n", args.n), ("--every", args.every), ("--reference-runs", args.reference_runs),
+                        ("--procs", args.procs)):
+        if value < 1:
+            ap.error(f"{flag} must be an integer >= 1, got {value}")  # exit status 2
+    presets = [p.strip() for p in args.presets.split(",") if p.strip()]
+    for preset in presets:  # before the long Radiance runs
+        get_quality(preset)
     out = Path(args.out or tempfile.mkdtemp(prefix="openplan-vs-radiance-"))
     out.mkdir(parents=True, exist_ok=True)
     log = lambda s: print(s, flush=True)  # noqa: E731
@@ -122,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         log(f"Radiance reference, run 1 vs run 2: max {ref_noise[0]:.3%}, mean {ref_noise[1]:.3%}")
 
     rows = []
-    for preset in [p.strip() for p in args.presets.split(",") if p.strip()]:
+    for preset in presets:
         t0 = time.perf_counter()
         r = luxsim.solve(stage, quality=preset, seed=args.seed)
         wall = time.perf_counter() - t0
@@ -162,4 +170,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except luxsim.InputError as err:  # no Radiance, an unknown preset: one line, exit status 2
+        print(f"openplan_vs_radiance.py: error: {err}", file=sys.stderr)
+        sys.exit(2)
