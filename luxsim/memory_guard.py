@@ -7,41 +7,58 @@ at 1 mm is judged in milliseconds.  Adaptive subdivision cannot be counted befor
 is known, so the pipeline checks twice (:func:`check_memory`): before meshing with the uniform
 patches only (``adaptive_share=0``: the least the solve can need, so a refusal there is certain)
 and, when adaptive subdivision ran, again with its exact patch count before the direct-light and
-form-factor stages allocate anything.  Meshing, the Embree build and the subdivision's probes
-(4 points per patch, every luminaire: at most the direct stage's own arrays) are inside the first
-estimate.  Without a patch count, :func:`estimate_memory` takes :data:`ADAPTIVE_SPLIT_SHARE` per
-round (an upper guess).  From the patches, the quality knobs and the number of luminaires and
-sensors it estimates the bytes of each stage:
+form-factor stages allocate anything.  Without a patch count, :func:`estimate_memory` takes
+:data:`ADAPTIVE_SPLIT_SHARE` per round (an upper guess).
 
-==============  ==================================================================================
-stage           bytes
-==============  ==================================================================================
-mesh            ``PATCH_BYTES`` per patch (corners, normals, centroids, areas, indices)
-visibility      ``EMBREE_BYTES_PER_TRIANGLE`` per front patch (BVH + float32 copy)
-direct          dense (receiving points x luminaires) illuminance, standard error and near-field
-                flag (17 B per pair) plus the (patches x luminaires) mean kept for the solve;
-                sensors alike; with light culling 10 B more per pair (the skipped pairs' bounds,
-                the kept mask and the budget class), 4 B more at patch points with the roulette
-                (its weights), and the patches' mean bounds
-form factors    :func:`luxsim.transport.formfactors.estimate_form_factor_memory` (COO, CSR,
-                reciprocity correction, ray workspace) plus the two half-ray matrices kept;
-                with ``--solver hierarchical`` the links instead
-                (:func:`luxsim.hierarchy.estimate_hierarchy_memory`: measured links per patch
-                at the oracle's tolerance, the refinement's peak per link)
-gather          8 B per gather ray (the patch each ray hit)
-solve           ``SOLVER_VECTORS`` vectors of N x bands float64 (Krylov workspace)
-==============  ==================================================================================
+Each stage has a *peak* (what it holds at its largest, its own product included) and a *kept*
+part (its product, alive until the results); the estimate of a solve is the largest of
+``kept by the stages before + this stage's peak`` over the stages in the pipeline's order
+(:attr:`MemoryEstimate.total_bytes`).  With the mesh-error companions (meshes of 2h and 4h,
+prepared and solved while the fine one is held) their stages follow the fine mesh's
+(:func:`check_memory` ``companion_edges_m``).  The bytes per unit are the code's arrays, measured:
+the traced peak (``tracemalloc``, every numpy and scipy allocation) of each stage on the issue-10
+open-plan office, n = 1 ... 4 (and 8 at draft), at draft and standard, rounded up by 15-30 %
+(``benchmarks/memory_model.py`` prints measured against estimated per stage; docs/scale.md,
+"The memory model"); the fixed parts are the stages' chunked ray workspaces.  Embree's BVH is
+not traced; it is counted per triangle:
 
-The estimate is the sum (every stage's product stays alive until the results), compared with
-``max_memory_bytes`` (default: :data:`DEFAULT_SHARE` of the available memory, ``MemAvailable``
-in ``/proc/meminfo``, else of the physical memory); a scene over it is refused with
-:class:`luxsim.errors.InputError` quoting the estimate, its largest stage and the knobs to turn.
+=============  =================================================================================
+stage          peak (kept)
+=============  =================================================================================
+mesh           ``MESH_PEAK_BYTES`` per patch (``PATCH_BYTES`` kept: corners, normals, centroids,
+               areas, indices)
+visibility     ``EMBREE_BYTES_PER_TRIANGLE`` per front patch (BVH + float32 copy; kept)
+adaptive       the probes: direct light at 4 points per uniform patch (as ``patch_direct``)
+patch_direct   ``DIRECT_PAIR_BYTES`` per (receiving point, luminaire) pair (the dense arrays of
+               values, errors, bounds and the culling's selection) plus, per worker thread or
+               process, ``DIRECT_CALL_FIXED_BYTES`` + ``DIRECT_CALL_BYTES_PER_RECEIVER`` per
+               receiver of one luminaire's call (its chunked shadow rays and the emitter cells'
+               factors); kept ``DIRECT_KEPT_PATCH_BYTES`` per (patch, luminaire)
+sensor_direct  the same at the sensors; kept ``DIRECT_KEPT_SENSOR_BYTES`` per (sensor, luminaire)
+escape         ``RAY_WORKSPACE_BYTES`` (the luminaires' flux check, rays in chunks)
+form_factors   :func:`luxsim.transport.formfactors.estimate_form_factor_memory` (bytes per
+               form-factor ray + two ray workspaces: the halves run side by side); kept
+               ``FF_KEPT_BYTES_PER_RAY`` of that module (the mean and the two half-ray matrices:
+               each entry 8 B value + 4 B index, x 1.5 past 2^31 entries); with
+               ``--solver hierarchical`` the links instead
+               (:func:`luxsim.hierarchy.estimate_hierarchy_memory`)
+gather         8 B per gather ray kept, + ``GATHER_BYTES_PER_RAY`` per ray up to ``RAY_WORKSPACE_BYTES``
+solve          ``SOLVE_PEAK_BYTES_PER_RAY`` per form-factor ray (the symmetric weighted operator
+               of the conjugate gradients is built per solve) + ``SOLVER_VECTORS`` vectors of
+               N x bands + the gather's (sensors x rays x bands) values
+results        ``RESULTS_BYTES`` (grid statistics, tables)
+=============  =================================================================================
+
+The estimate is compared with ``max_memory_bytes`` (default: :data:`DEFAULT_SHARE` of the
+available memory, ``MemAvailable`` in ``/proc/meminfo``, else of the physical memory); a scene
+over it is refused with :class:`luxsim.errors.MemoryLimitError` quoting the estimate, its largest
+stage and the knobs to turn.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -49,13 +66,17 @@ from .errors import InputError, MemoryLimitError
 from .gather import gather_rays_for
 from .cluster import cluster_angle_for
 from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
+from .processes import default_processes
 from .quality import Quality
+from .raycast import default_threads
 from .sampling import triangle_areas
 from .scene import Scene
 from .hierarchy import DEFAULT_SAMPLES as HIERARCHY_SAMPLES, estimate_hierarchy_memory
-from .transport.formfactors import estimate_form_factor_memory
+from .transport.formfactors import (FF_KEPT_BYTES_PER_RAY, estimate_form_factor_memory,
+                                   form_factor_index_factor)
 
-__all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memory_bytes", "count_patches",
+__all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "companion_estimates", "solve_peak_bytes",
+           "available_memory_bytes", "count_patches",
            "DEFAULT_SHARE", "parse_memory"]
 
 #: Share of the available memory a solve may plan to use when no limit is given.
@@ -63,9 +84,48 @@ DEFAULT_SHARE = 0.75
 #: Share of patches an adaptive round splits into four when no patch count is given (an upper
 #: guess; measured on the open-plan office at ``standard``: 4.6 % at n = 4, docs/scale.md).
 ADAPTIVE_SPLIT_SHARE = 0.3
+_MIB = 1 << 20
+#: Mesh: kept per patch (measured 190 B), and the mesher's peak per patch (measured <= 600 B).
 PATCH_BYTES = 400
+MESH_PEAK_BYTES = 800
 EMBREE_BYTES_PER_TRIANGLE = 160
+#: Direct light per (receiving point, luminaire) pair, bytes: the dense arrays of
+#: :func:`luxsim.transport.light_culling.culled_direct` (value, error, bound, skipped bound: 32 B;
+#: near, exact, kept, budget class: 4 B; the roulette's weight 4 B), or without culling those of
+#: :func:`luxsim.transport.direct.direct_illuminance` (value, error, bound, near, exact: 26 B).
+DIRECT_DENSE_BYTES = 40
+DIRECT_DENSE_BYTES_UNCULLED = 26
+#: Per pair that culling evaluates: its index pair, order, values and the evaluation's results
+#: on their way back (measured 78 B at n = 4 standard, 3.8 M of 8.0 M pairs evaluated).  The
+#: share of evaluated pairs is sampled after meshing (:func:`luxsim.transport.light_culling.kept_pair_share`).
+DIRECT_KEPT_PAIR_BYTES = 96
+#: One luminaire's call, per worker: its shadow rays, in chunks of at most
+#: :data:`~luxsim.luminaires.base.PAIR_CHUNK` (``DIRECT_BYTES_PER_SHADOW_RAY`` each, at most
+#: ``DIRECT_CALL_FIXED_BYTES``: measured 82-88 MiB for area lights at 9 to 2 048 rays per
+#: receiver), and the emitter cells' factors per receiver (measured 161 MiB for 218 624
+#: receivers at 16 cells).
+DIRECT_CALL_FIXED_BYTES = 96 * _MIB
+DIRECT_BYTES_PER_SHADOW_RAY = 256
+DIRECT_CALL_BYTES_PER_RECEIVER = 640
+#: Kept after the direct light, per (patch, luminaire): the patch means of the values, their
+#: bounds and (with culling) the skipped bounds, 8 B each, and with culling the report's counts
+#: per receiving point (24 B); per (sensor, luminaire): value, error, bound, skipped bound, near
+#: and exact flags (34 B).
+DIRECT_KEPT_PATCH_BYTES = 24
+DIRECT_KEPT_SENSOR_BYTES = 34
+#: A ray-casting stage's chunked workspace (2^20 rays: origins, directions, hits; measured
+#: <= 100 MiB for the gather and the flux check).
+RAY_WORKSPACE_BYTES = 128 * _MIB
+#: The gather's workspace per ray of its first chunk (measured 75-100 B), bytes.
+GATHER_BYTES_PER_RAY = 128
+#: The solves (:meth:`luxsim.prepared.PreparedScene.evaluate`): per solve the conjugate
+#: gradients' symmetric weighted operator (A F, its transpose, their mean on A F's indices) on
+#: top of the kept matrices: measured 56.5 B per form-factor ray at n = 2 standard (69-72 B
+#: before the mean reused the indices).
+SOLVE_PEAK_BYTES_PER_RAY = 72
 SOLVER_VECTORS = 12
+#: The results' grids, statistics and tables (measured 44 MiB, independent of the scene).
+RESULTS_BYTES = 64 * _MIB
 _GIB = float(1 << 30)
 
 
@@ -83,7 +143,9 @@ class MemoryEstimate:
     rays : dict
         Stage -> rays cast (upper estimates: every luminaire at every receiver).
     bytes_by_stage : dict
-        Stage -> bytes.
+        Stage -> its peak, bytes (its product included), in the pipeline's order.
+    kept_by_stage : dict
+        Stage -> the bytes it leaves alive until the results.
     subdivision_pending : bool
         The estimate is of the uniform mesh, and adaptive subdivision is still to come (it can
         only add patches).
@@ -94,10 +156,17 @@ class MemoryEstimate:
     rays: dict = field(default_factory=dict)
     bytes_by_stage: dict = field(default_factory=dict)
     subdivision_pending: bool = False
+    kept_by_stage: dict = field(default_factory=dict)
+
+    @property
+    def kept_bytes(self) -> int:
+        """What the prepared and solved scene holds at the end, bytes."""
+        return int(sum(self.kept_by_stage.values()))
 
     @property
     def total_bytes(self) -> int:
-        return int(sum(self.bytes_by_stage.values()))
+        """Peak of the solve: the largest ``kept before + peak`` over the stages, bytes."""
+        return solve_peak_bytes([self])
 
     def describe(self) -> str:
         big = max(self.bytes_by_stage, key=self.bytes_by_stage.get)
@@ -107,6 +176,24 @@ class MemoryEstimate:
         return (f"{mesh}, "
                 f"{self.total_bytes / _GIB:.1f} GiB estimated (largest: {big} "
                 f"{self.bytes_by_stage[big] / _GIB:.1f} GiB; form-factor rays {self.rays.get('form_factors', 0):.3g})")
+
+
+def solve_peak_bytes(estimates: list[MemoryEstimate]) -> int:
+    """Peak of solves run one after another, each one's products kept: the largest
+    ``kept so far + a stage's peak`` over all stages in order, bytes.  The solves
+    (``"solve"``) of every estimate but the first come last, as the mesh-error companions are
+    prepared first and solved after."""
+    order = [(e, k) for i, e in enumerate(estimates) for k in e.bytes_by_stage if not (i and k in _LATE)]
+    order += [(e, k) for e in estimates[1:] for k in e.bytes_by_stage if k in _LATE]
+    kept = 0
+    peak = 0
+    for e, k in order:
+        peak = max(peak, kept + int(e.bytes_by_stage[k]))
+        kept += int(e.kept_by_stage.get(k, 0))
+    return int(min(peak, 2 ** 62))
+
+
+_LATE = ("solve", "results")
 
 
 def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.0) -> int:
@@ -146,7 +233,8 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
 
 def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, bands: int = 1,
                     n_patches: int | None = None, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
-                    n_uniform: int | None = None) -> MemoryEstimate:
+                    n_uniform: int | None = None, companion: bool = False,
+                    kept_share: tuple[float, float] | None = None) -> MemoryEstimate:
     """Patches, rays and bytes of each stage of a solve (see the module docstring).
 
     Parameters
@@ -166,6 +254,14 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
         given (0: the uniform mesh only).
     n_uniform : int, optional
         The uniform mesh's patch count, when known (else counted, :func:`count_patches`).
+    companion : bool
+        A mesh-error companion (``prepare(..., sensor_direct=False)``): no sensor direct light,
+        no flux check, no results of its own.
+    kept_share : (float, float), optional
+        With light culling, the shares of the (patch point, luminaire) and (sensor, luminaire)
+        pairs that are evaluated (:func:`luxsim.transport.light_culling.kept_pair_share`, an
+        upper estimate sampled after meshing); default 1 (every pair); (0, 0) before meshing
+        (the least the solve can need).
 
     Returns
     -------
@@ -181,32 +277,56 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
         N = int(n_uniform * (1.0 + 3.0 * float(adaptive_share)) ** q.adaptive_levels)
     J = max(1, len(scene.luminaires))
     S = int(n_sensors)
+    K = max(1, int(bands))
     pts = N * max(1, q.direct_points_per_patch)
-    half = max(1, q.rays_per_patch // 2)
-    # light culling: the skipped bounds, the kept mask and the budget class per pair, and with the
-    # patches' roulette its weights (float32)
-    cull = 10 if getattr(q, "light_cull", 0.0) > 0 else 0
-    roulette = 4 if cull and getattr(q, "light_roulette", 0.0) > 0 else 0
-    nnz_half = min(N * half, N * N)
+    workers = max(default_threads(), default_processes())
     gather_rays = gather_rays_for(q.gather_rays, S, N * q.rays_per_patch, getattr(q, "gather_ray_share", 0.0))
+
+    culled = q.light_cull > 0 and len(scene.luminaires) > 1
+    share_p, share_s = (1.0, 1.0) if kept_share is None else kept_share
+
+    def direct_peak(receivers: int, shadow_rays: int, share: float) -> int:
+        """Dense pairs, the evaluated pairs' work arrays and each worker's largest luminaire call."""
+        pairs = DIRECT_DENSE_BYTES + DIRECT_KEPT_PAIR_BYTES * share if culled else DIRECT_DENSE_BYTES_UNCULLED
+        rays = min(DIRECT_CALL_FIXED_BYTES, DIRECT_BYTES_PER_SHADOW_RAY * receivers * shadow_rays)
+        return int(pairs * receivers * J + workers * (rays + DIRECT_CALL_BYTES_PER_RECEIVER * receivers))
+
+    patch_rays = max(q.emitter_subdivision ** 2, q.shadow_samples)  # shadow rays per patch point and luminaire
+    ff_rays = float(N) * q.rays_per_patch
     if q.solver == "hierarchical":  # links instead of the flat matrix (docs/hierarchical.md)
-        ff_bytes, links = estimate_hierarchy_memory(N)
+        ff_peak, links = estimate_hierarchy_memory(N)
+        ff_kept = solve_peak = ff_peak
         ff_rays = float(links) * HIERARCHY_SAMPLES  # at most one link sample per shadow ray
     else:
-        ff_bytes = estimate_form_factor_memory(N, q.rays_per_patch) + 2 * (16 * nnz_half + 8 * (N + 1))
-        ff_rays = float(N) * q.rays_per_patch
-    b = {
-        "mesh": PATCH_BYTES * N,
-        "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1),
-        "direct": (17 + cull + roulette) * pts * J + (8 + (8 if cull else 0)) * N * J + (17 + cull) * S * J,
-        "form_factors": ff_bytes,
-        "gather": 8 * S * gather_rays,
-        "solve": 8 * SOLVER_VECTORS * N * max(1, bands),
-    }
+        wide = form_factor_index_factor(ff_rays)  # scipy's int64 indices past 2^31 entries
+        ff_kept = int(wide * FF_KEPT_BYTES_PER_RAY * ff_rays)
+        ff_peak = estimate_form_factor_memory(N, q.rays_per_patch)
+        solve_peak = int(wide * SOLVE_PEAK_BYTES_PER_RAY * ff_rays)
+    kept = {"mesh": PATCH_BYTES * N,
+            "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front,
+            "patch_direct": (DIRECT_KEPT_PATCH_BYTES if culled else 16) * N * J + (24 * pts if culled else 0),
+            "form_factors": ff_kept,
+            "gather": 8 * S * gather_rays}
+    peak = {"mesh": MESH_PEAK_BYTES * n_uniform,
+            "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1)}
+    if q.adaptive_levels:
+        peak["adaptive"] = direct_peak(4 * n_uniform, patch_rays, share_p) + PATCH_BYTES * N
+        kept["adaptive"] = PATCH_BYTES * (N - n_uniform)  # the subdivided mesh replaces the uniform one
+    peak["patch_direct"] = direct_peak(pts, patch_rays, share_p)  # the dense arrays outweigh their patch means
+    if not companion:
+        kept["sensor_direct"] = DIRECT_KEPT_SENSOR_BYTES * S * J
+        peak["sensor_direct"] = direct_peak(S, max(q.sensor_shadow_rays, q.shadow_samples), share_s)  # kept: its own arrays
+        peak["escape"] = RAY_WORKSPACE_BYTES
+    peak["form_factors"] = ff_peak
+    peak["gather"] = kept["gather"] + min(RAY_WORKSPACE_BYTES, GATHER_BYTES_PER_RAY * S * gather_rays)
+    peak["solve"] = solve_peak + 8 * SOLVER_VECTORS * N * K + 3 * 8 * S * gather_rays * K
+    if not companion:
+        peak["results"] = RESULTS_BYTES
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
-            "sensor_direct": float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
+            "sensor_direct": 0.0 if companion else float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
     pending = n_patches is None and float(adaptive_share) == 0.0 and q.adaptive_levels > 0
-    return MemoryEstimate(N, n_uniform, rays, {k: int(min(v, 2 ** 62)) for k, v in b.items()}, pending)
+    clip = {k: int(min(v, 2 ** 62)) for k, v in peak.items()}
+    return MemoryEstimate(N, n_uniform, rays, clip, pending, {k: int(min(v, 2 ** 62)) for k, v in kept.items()})
 
 
 def available_memory_bytes() -> int:
@@ -251,33 +371,71 @@ def parse_memory(text: str) -> int:
 
 def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_memory_bytes: int | None = None,
                  bands: int = 1, n_patches: int | None = None, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
-                 n_uniform: int | None = None) -> MemoryEstimate:
+                 n_uniform: int | None = None, companion_edges_m: tuple[float, ...] = (),
+                 kept_share: tuple[float, float] | None = None) -> MemoryEstimate:
     """Refuse a solve whose estimate exceeds the limit, before anything large is allocated.
 
     Parameters
     ----------
-    scene, q, edge_m, n_sensors, bands, n_patches, adaptive_share, n_uniform
+    scene, q, edge_m, n_sensors, bands, n_patches, adaptive_share, n_uniform, kept_share
         See :func:`estimate_memory`.
     max_memory_bytes : int, optional
         Limit; default :data:`DEFAULT_SHARE` of :func:`available_memory_bytes`.
+    companion_edges_m : tuple of float
+        Patch edges, m, of the meshes the solve prepares and solves later while this one is held
+        (the mesh-error companions at 2h and 4h): each is estimated like this mesh (its uniform
+        count exact; subdivided in this mesh's proportion when ``n_patches`` is given, else with
+        the same ``adaptive_share``), and the peak is that of the whole sequence
+        (:func:`companion_estimates`).
 
     Returns
     -------
     MemoryEstimate
+        This mesh's estimate.
 
     Raises
     ------
-    InputError
+    MemoryLimitError
         The estimate exceeds the limit: names ``--max-memory`` and quotes the estimate, the limit
         and the knobs that reduce it.
     """
     est = estimate_memory(scene, q, edge_m, n_sensors, bands, n_patches=n_patches, adaptive_share=adaptive_share,
-                          n_uniform=n_uniform)
+                          n_uniform=n_uniform, kept_share=kept_share)
+    companions = companion_estimates(scene, q, est, companion_edges_m, n_sensors, bands, n_patches is not None,
+                                     adaptive_share, kept_share)
+    total = solve_peak_bytes([est] + companions)
     limit = int(max_memory_bytes) if max_memory_bytes is not None else int(DEFAULT_SHARE * available_memory_bytes())
-    if est.total_bytes > limit:
+    if total > limit:
+        also = (f"; with the mesh-error companions at patch edges {', '.join(f'{e:g}' for e in companion_edges_m)} m "
+                f"the solve's peak is {total / _GIB:.1f} GiB (--no-mesh-error leaves them out)"
+                if companions else "")
         raise MemoryLimitError("--max-memory", (
-            f"this solve would need {'at least' if est.subdivision_pending else 'about'} {est.describe()} at patch edge {edge_m:g} m, over the limit of "
+            f"this solve would need {'at least' if est.subdivision_pending else 'about'} {est.describe()} at patch edge "
+            f"{edge_m:g} m{also}, over the limit of "
             f"{limit / _GIB:.1f} GiB; use a coarser preset (--quality draft), a larger --patch-edge, fewer "
             f"--rays-per-patch / --gather-rays, or raise --max-memory (default {DEFAULT_SHARE:.0%} of the "
             f"available memory)"))
     return est
+
+
+def companion_estimates(scene: Scene, q: Quality, fine: MemoryEstimate, edges_m: tuple[float, ...], n_sensors: int,
+                        bands: int = 1, subdivided: bool = True, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
+                        kept_share: tuple[float, float] | None = None) -> list[MemoryEstimate]:
+    """Estimates of the mesh-error companions (patch edges ``edges_m``) of a solve estimated as
+    ``fine``, casting the fine mesh's gather rays: uniform counts exact; with ``subdivided`` (the
+    fine mesh's subdivided count is known) each is subdivided in the fine mesh's proportion, else
+    with ``adaptive_share``; ``kept_share`` as for the fine mesh.  The whole sequence's peak is
+    ``solve_peak_bytes([fine] + companions)``."""
+    # the companions cast the fine mesh's gather rays (its quality, the rays it got, share 0)
+    qc = replace(q, gather_rays=gather_rays_for(q.gather_rays, int(n_sensors), fine.patches * q.rays_per_patch,
+                                                getattr(q, "gather_ray_share", 0.0)), gather_ray_share=0.0)
+    out = []
+    for e in edges_m:
+        c = estimate_memory(scene, qc, e, n_sensors, bands, adaptive_share=adaptive_share, companion=True,
+                            kept_share=kept_share)
+        if subdivided:
+            ratio = fine.patches / max(fine.uniform_patches, 1)
+            c = estimate_memory(scene, qc, e, n_sensors, bands, n_patches=int(np.ceil(c.uniform_patches * ratio)),
+                                n_uniform=c.uniform_patches, companion=True, kept_share=kept_share)
+        out.append(c)
+    return out

@@ -38,9 +38,10 @@ from .gather import gather_hits, gather_rays_for
 from .hierarchy import hierarchy_for_scene
 from .grids import grids_to_solve
 from .memory_guard import check_memory
+from .luminaires import luminaire_model
 from .luminaires.openings import with_openings
 from .cluster import cluster_angle_for
-from .mesh import adaptive_subdivision, mesh_scene, patch_edge_for
+from .mesh import Patches, adaptive_subdivision, mesh_scene, patch_edge_for
 from .metrics import engineering_metrics
 from .observers import observer_grids
 from .patch_textures import check_texture_lookup, texture_setup
@@ -58,7 +59,7 @@ from .target import solve_to_target
 from .transport.direct import (PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, ROULETTE_MIN_LUMINAIRES,
                                SENSOR_NEAR_FIELD_SIDES, direct_illuminance)
 from .transport.formfactors import split_form_factors
-from .transport.light_culling import culling_summary
+from .transport.light_culling import culling_summary, kept_pair_share
 from .transport.patch_direct import patch_direct_illuminance
 
 __all__ = ["solve", "prepare", "load_scene"]
@@ -91,6 +92,21 @@ class _Clock:
         self._t0 = t
 
 
+def culling_kept_share(scene: Scene, q: Quality, patches: Patches, sensor_pts: np.ndarray, sensor_nrm: np.ndarray,
+                       seed: int) -> tuple[float, float] | None:
+    """The light culling's sampled shares of evaluated (patch, luminaire) and (sensor, luminaire)
+    pairs for the memory guard (:func:`luxsim.transport.light_culling.kept_pair_share` at the
+    patch centroids and the sensors, from the ``memory_guard`` stream: no other stage's numbers
+    change), or None without culling.
+    """
+    if not (q.light_cull > 0 and len(scene.luminaires) > 1):
+        return None
+    models = [luminaire_model(lum) for lum in scene.luminaires]
+    rng = stage_rng(seed, "memory_guard")
+    return (kept_pair_share(patches.centroids_m, patches.normals, models, q.light_cull, rng),
+            kept_pair_share(sensor_pts, sensor_nrm, models, q.light_cull, rng))
+
+
 def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Quality = "standard",
             seed: int = 0, *, bands: int | None = None, progress: Progress | None = None,
             make_default_grid: bool = True, patch_edge_m: float | None = None, min_divisions: int | None = None,
@@ -103,16 +119,18 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
             max_memory_bytes: int | None = None, texture_lookup: str = "prim",
             cluster_max_angle_deg: float | None = None, light_cull: float | None = None,
             light_roulette: float | None = None, gather_ray_share: float | None = None,
-            sensor_direct: bool = True) -> PreparedScene:
+            sensor_direct: bool = True, mesh_companions: bool = False) -> PreparedScene:
     """Read, mesh and compute all geometry of a scene (see :class:`~luxsim.prepared.PreparedScene`).
 
     Parameters are those of :func:`solve`, and ``sensor_direct``: False leaves out the sensors'
     direct light and the escape check of the luminaires' flux (their arrays are zeros): for the
     mesh-error companions, whose sensors' direct light is not used -- only their patches'
     radiosity, gathered along the companions' rays (:meth:`PreparedScene.mesh_gather_lux`), is.
-    Before meshing (with the uniform mesh's exact patch count) and after adaptive subdivision
-    (with its exact count), :func:`luxsim.memory_guard.check_memory` refuses a scene whose
-    estimated memory exceeds ``max_memory_bytes``.
+    Before meshing (with the uniform mesh's exact patch count), after meshing (with the light
+    culling's sampled share of evaluated pairs) and after adaptive subdivision (with its exact
+    count), :func:`luxsim.memory_guard.check_memory` refuses a scene whose estimated memory
+    exceeds ``max_memory_bytes``; with ``mesh_companions`` (the caller will prepare and solve
+    the mesh-error companions at 2h and 4h while this scene is held) their estimates count too.
 
     Returns
     -------
@@ -147,13 +165,22 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
 
     report("mesh", 0.1)
     edge = patch_edge_for(scene, q.patch_edge_m, q.min_divisions)
-    # InputError before allocating: the uniform mesh here (exact, the least this solve needs), the
-    # adaptive one after its subdivision (exact), before the direct light and the form factors
-    check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, adaptive_share=0.0)
+    # MemoryLimitError before allocating: before meshing the uniform mesh (exact) with no culled
+    # pair evaluated (the least this solve needs); after meshing with the culling's sampled share
+    # of evaluated pairs; after adaptive subdivision with its exact count -- each before the
+    # direct light and the form factors allocate anything
+    companion_edges = (tuple(patch_edge_for(scene, k * edge, 1) for k in (2.0, 4.0))
+                       if mesh_companions and scene.luminaires else ())  # as _solve_once makes them
+    check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, bands=setup.K, adaptive_share=0.0,
+                 companion_edges_m=companion_edges, kept_share=(0.0, 0.0))
     cluster_deg = cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver)  # docs/clustering.md
     patches = mesh_scene(scene, edge, cluster_deg)
     if patches.n_degenerate_skipped:
         warnings.append(f"skipped {patches.n_degenerate_skipped} degenerate (zero-area) triangle(s)")
+    kept_share = culling_kept_share(scene, q, patches, sensor_pts, sensor_nrm, seed)
+    check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, bands=setup.K,
+                 **({"adaptive_share": 0.0} if q.adaptive_levels > 0 and scene.luminaires else {"n_patches": patches.n}),
+                 n_uniform=patches.n, companion_edges_m=companion_edges, kept_share=kept_share)
     clock.lap("mesh")
 
     report("visibility build", 0.15)
@@ -172,7 +199,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
                                       ).sum(axis=1)
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
-        check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, n_patches=patches.n, n_uniform=n_uniform)
+        check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, bands=setup.K, n_patches=patches.n,
+                     n_uniform=n_uniform, companion_edges_m=companion_edges, kept_share=kept_share)
         caster = RayCaster(patches.ray_triangles())
         clock.lap("adaptive")
 
@@ -349,7 +377,8 @@ def _solve_once(scene: Scene, q: Quality, seed: int, bands: int | None, report: 
             last_coarse = (last[0], last[1][0])  # the last mesh (h) and its 2h companion: now 2h and 4h
         del last  # free the rest of the last step's geometry before preparing anew
         prep = prepare(scene, q, seed, bands=bands, progress=report, make_default_grid=make_default_grid,
-                       max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup)
+                       max_memory_bytes=max_memory_bytes, texture_lookup=texture_lookup,
+                       mesh_companions=mesh_error)  # the companions, new or reused, are held with it
         if last_coarse is not None:  # compared along the rays the companions were gathered with
             prep = with_mesh_gather_rays(prep, last_coarse[0].mesh_hits.shape[1])
     scene, q, patches, ff, setup = prep.scene, prep.quality, prep.patches, prep.form_factors, prep.spectral

@@ -34,6 +34,7 @@ STAGES: dict[str, str] = {
     "cylindrical": "sphere rays of the inter-reflected cylindrical illuminance (luxsim/cylindrical.py)",
     "hierarchy": "link samples and shadow rays of hierarchical radiosity (luxsim/hierarchy/)",
     "view": "shadow rays of the direct light at the pixels of a rendered view (luxsim.view)",
+    "memory_guard": "receivers sampled for the light culling's share of evaluated pairs (luxsim.memory_guard)",
 }
 
 

@@ -301,3 +301,23 @@ def test_first_pass_sorting_only_the_largest_candidates_selects_what_a_full_sort
     # every row keeps the rule: the skipped bounds sum to <= share x the kept estimates
     fin = np.isfinite(b).all(axis=1)
     assert (np.where(ref, 0, b).sum(axis=1)[fin] <= share * np.where(ref, est, 0).sum(axis=1)[fin] * (1 + 1e-12)).all()
+
+
+@pytest.mark.parametrize("tol", [2e-2, 5e-3])
+def test_sampled_kept_share_bounds_the_pairs_evaluated(tol):
+    """The memory guard's sampled share of evaluated pairs (:func:`kept_pair_share`, 512 of 6 000
+    receivers) is at least the share the culled evaluation of all receivers evaluates (passes 1
+    and 2), and not the trivial bound 1: at most 2x it plus its sampling margin."""
+    rng = np.random.default_rng(5)
+    centres = [(1.5 * k + 0.75, 1.5, 2.8) for k in range(60)]
+    lums = [rect_emitter(c, (0.6, 0.6), flux_lm=3600.0, path=f"/R{k}") for k, c in enumerate(centres)]
+    n = 6000
+    pts = np.column_stack([rng.uniform(0, 90, n), rng.uniform(0, 3, n), rng.uniform(0, 0.85, n)])
+    nrm = np.tile([0.0, 0.0, 1.0], (n, 1))
+    _, rep = direct_illuminance(pts, nrm, lums, None, np.random.default_rng(0), light_cull=tol, return_culling=True)
+    evaluated = rep.pairs_evaluated / rep.pairs_total
+    models = [luminaire_model(l) for l in lums]
+    share = light_culling.kept_pair_share(pts, nrm, models, tol, np.random.default_rng(1), n_sample=512)
+    print(f"\ntol {tol}: evaluated {evaluated:.3f} of the pairs, sampled upper share {share:.3f}")
+    assert evaluated <= share <= 2.0 * evaluated + 0.05
+    assert share < 0.5  # 60 panels in a row: a receiver needs a handful

@@ -1,6 +1,7 @@
 """The memory guard (luxsim.memory_guard): exact patch counts before meshing, refusal before allocating."""
 
 import subprocess
+from pathlib import Path
 import sys
 import time
 
@@ -133,3 +134,82 @@ def test_hierarchical_estimate_covers_the_measured_links_and_peak(tmp_path, monk
     hier = estimate_memory(office, q_hier, 0.5, 144)
     assert hier.bytes_by_stage["form_factors"] == estimate_hierarchy_memory(hier.patches)[0]
     assert hier.rays["form_factors"] > estimate_memory(office, q_flat, 0.5, 144).rays["form_factors"]
+
+
+def test_the_mesh_error_companions_count_before_meshing():
+    """``luxsim solve`` also prepares and solves meshes of 2h and 4h (the patch-size estimate)
+    while the fine one is held, each keeping its own gather rays: with 1 000 sensors x 4 096 rays
+    the three meshes' rays outgrow the fine mesh's own peak.  A limit the fine mesh alone fits
+    under, but not with its companions, is refused before meshing with the companions named;
+    without the estimate (``mesh_error=False``) it runs, and with a limit above the whole
+    sequence's peak it runs with the estimate."""
+    from luxsim.errors import MemoryLimitError
+    from luxsim.memory_guard import companion_estimates, solve_peak_bytes
+    from luxsim.mesh import patch_edge_for
+    xy = np.stack(np.meshgrid(np.linspace(0.2, 3.8, 40), np.linspace(0.2, 2.8, 25)), -1).reshape(-1, 2)
+    sensors = np.column_stack([xy, np.full(len(xy), 0.8)])
+    sc = scene(box_surfaces((4.0, 3.0, 2.8)), [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
+               [grid(sensors, np.tile([0.0, 0.0, 1.0], (len(sensors), 1)))])
+    knobs = {"gather_rays": 4096}
+    q = get_quality("draft", **knobs)
+    solved = with_openings(sc)
+    edge = patch_edge_for(solved, q.patch_edge_m, q.min_divisions)
+    fine = estimate_memory(solved, q, edge, len(sensors), adaptive_share=0.0)
+    companions = companion_estimates(solved, q, fine, tuple(patch_edge_for(solved, k * edge, 1) for k in (2.0, 4.0)),
+                                     len(sensors), subdivided=False, adaptive_share=0.0)
+    alone, with_companions = fine.total_bytes, solve_peak_bytes([fine] + companions)
+    assert alone < with_companions
+    limit = (alone + with_companions) // 2
+    with pytest.raises(MemoryLimitError, match="with the mesh-error companions at patch edges") as refused:
+        luxsim.solve(sc, quality="draft", max_memory_bytes=limit, **knobs)
+    assert "--no-mesh-error" in str(refused.value)
+    free = luxsim.solve(sc, quality="draft", max_memory_bytes=limit, mesh_error=False, **knobs)
+    assert free.grids[0].illuminance_lux[0] > 0 and free.quality["gather_rays"] == 4096
+    assert luxsim.solve(sc, quality="draft", max_memory_bytes=with_companions + 1, **knobs).error["mesh_error"] is not None
+
+
+def test_the_peak_adds_each_stage_to_what_the_stages_before_keep():
+    """The estimate of a solve is the largest ``kept before + stage peak`` over its stages in
+    order, not the sum of the peaks; companions are prepared after the fine mesh and solved last."""
+    from luxsim.memory_guard import MemoryEstimate, solve_peak_bytes
+    fine = MemoryEstimate(10, 10, bytes_by_stage={"mesh": 5, "form_factors": 100, "solve": 60},
+                          kept_by_stage={"mesh": 5, "form_factors": 40})
+    assert fine.total_bytes == 5 + 100  # the solve's 60 on top of 45 kept is less
+    comp = MemoryEstimate(3, 3, bytes_by_stage={"mesh": 1, "form_factors": 30, "solve": 20},
+                          kept_by_stage={"mesh": 1, "form_factors": 10})
+    # fine mesh, fine FF, fine solve, companion mesh, companion FF (45 + 1 kept + 30), companion solve last
+    assert solve_peak_bytes([fine, comp]) == 105
+    big_solve = MemoryEstimate(3, 3, bytes_by_stage={"mesh": 1, "form_factors": 30, "solve": 80},
+                               kept_by_stage={"mesh": 1, "form_factors": 10})
+    assert solve_peak_bytes([fine, big_solve]) == 45 + 11 + 80  # after every mesh's products
+
+
+@pytest.mark.parametrize("quality", ["draft", "standard"])
+def test_each_stage_estimate_covers_its_traced_peak(tmp_path, monkeypatch, quality):
+    """Traced (tracemalloc: every numpy / scipy allocation) on the issue-10 open-plan office, n = 2,
+    each stage's peak and the whole solve's -- the mesh-error companions included -- are at most
+    the guard's estimate; and the estimate is not the old bound of every sample hitting a new
+    patch: the form factors', the solves' and the whole solve's within 2.5x of their traced peaks
+    at standard (``benchmarks/memory_model.py`` prints the same table for larger floors)."""
+    monkeypatch.setenv("LUXSIM_PROCESSES", "1")  # a forked worker's allocations are not traced
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from memory_model import guard_estimates, merged, traced_solve
+    from openplan import build_openplan
+    from luxsim.memory_guard import solve_peak_bytes
+    from luxsim.pipeline import load_scene
+
+    stage = str(build_openplan(2, tmp_path / "openplan_2.usda"))
+    log, res, _, whole = traced_solve(stage, quality, mesh_error=True)
+    estimates = guard_estimates(stage, with_openings(load_scene(stage)), get_quality(quality), res, True)
+    assert len(estimates) == 3
+    stages = merged(log)
+    assert {m for m, _ in stages} == {0, 1, 2}  # the fine mesh and both companions were traced
+    for (mesh, name), m in stages.items():
+        est = estimates[mesh].bytes_by_stage[name]
+        assert m["peak"] <= est, (mesh, name, m["peak"], est)
+    total = solve_peak_bytes(estimates)
+    assert whole <= total, (whole, total)
+    if quality == "standard":
+        for name in ("form_factors", "solve"):
+            assert estimates[0].bytes_by_stage[name] <= 2.5 * stages[(0, name)]["peak"], name
+        assert total <= 2.5 * whole, (total, whole)

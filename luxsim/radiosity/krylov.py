@@ -57,6 +57,26 @@ def _weighted(problem: RadiosityProblem) -> sp.csr_array:
     return sp.csr_array((F.data * row_areas, F.indices, F.indptr), shape=F.shape)
 
 
+def _symmetric_weighted(problem: RadiosityProblem) -> sp.csr_array:
+    """``(G + G^T) / 2`` with ``G = diag(A) F`` (m^2), the operator of the conjugate gradients.
+
+    One transpose; when ``G`` is canonical and its pattern symmetric (every corrected form-factor
+    matrix: :func:`luxsim.transport.ff_correction.correct_form_factors` scales a symmetric
+    matrix), the mean of the two data arrays on ``G``'s own index arrays -- the same sums in the
+    same order as ``(G + G.T) * 0.5``, so bit-identical, without the sparse addition's index
+    arrays and its scaled copy (the solve's peak memory, docs/scale.md).
+    """
+    G = _weighted(problem)
+    GT = G.T.tocsr()  # G^T, indices sorted
+    if (G.has_canonical_format and np.array_equal(GT.indptr, G.indptr)
+            and np.array_equal(GT.indices, G.indices)):
+        data = G.data + GT.data
+        del GT
+        data *= 0.5
+        return sp.csr_array((data, G.indices, G.indptr), shape=G.shape)
+    return sp.csr_array((G + GT) * 0.5)
+
+
 def reciprocity_defect(problem: RadiosityProblem) -> float:
     """Relative reciprocity defect ``max |A_i F_ij - A_j F_ji| / max A_i F_ij`` (dimensionless).
 
@@ -164,8 +184,7 @@ def _block_pcg(problem: RadiosityProblem, tol: float, cap: int,
                callback: Callback | None, initial: np.ndarray | None = None) -> SolveOutcome:
     A = problem.areas[:, None]
     rho = problem.rho
-    G = _weighted(problem)
-    Gs = sp.csr_array((G + G.T) * 0.5)                 # exact G when F is reciprocal
+    Gs = _symmetric_weighted(problem)                  # exact G when F is reciprocal
     pos = rho > 0.0
     dvec = np.where(pos, A / np.where(pos, rho, 1.0), 1.0)
     Minv = 1.0 / np.where(pos, dvec - Gs.diagonal()[:, None], 1.0)   # > 0, see module doc

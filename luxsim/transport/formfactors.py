@@ -53,7 +53,8 @@ from .ff_correction import FormFactorCorrection, correct_form_factors, enforce_r
 from .hemicube import hemicube_pixel_count, hemicube_raw
 
 __all__ = ["FormFactors", "FORM_FACTOR_METHODS", "compute_form_factors", "split_form_factors",
-           "monte_carlo_raw", "estimate_form_factor_memory", "enforce_reciprocity",
+           "monte_carlo_raw", "estimate_form_factor_memory", "form_factor_index_factor",
+           "FF_KEPT_BYTES_PER_RAY", "FF_PEAK_BYTES_PER_RAY", "enforce_reciprocity",
            "apply_near_field"]
 
 _RAY_CHUNK = 1 << 20
@@ -198,15 +199,34 @@ def _samples_per_patch(method: str, n_patches: int, rays_per_patch: int, hemicub
 
 
 # --------------------------------------------------------------------------- memory
-def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
-    """Peak memory of building and correcting an N x N sparse form-factor matrix, bytes.
+#: Bytes per form-factor sample (N x samples per patch) kept after the stage: the mean and the
+#: two half-sample matrices (each half's symmetric matrix has at most N s entries of 8 B value +
+#: 4 B index, the mean at most their sum: 48 B; measured 39-42 B on the open-plan office,
+#: ``benchmarks/memory_model.py``).
+FF_KEPT_BYTES_PER_RAY = 48
+#: The stage's peak per sample while the halves are balanced side by side (measured 55.5-68 B at
+#: N s >= 4.6 M -- it depends on how the two halves' peaks overlap in time -- traced by
+#: ``benchmarks/memory_model.py``), rounded up.
+FF_PEAK_BYTES_PER_RAY = 72
+#: Ray workspace per ray of the first 2^20 (a chunk's origins, directions, hits and their float32
+#: copies; measured: the peak grows by 110-160 B per ray up to ~1 M rays, by 42-56 B beyond), and
+#: a fixed part (the near field's arrays on small scenes), bytes.
+FF_WORKSPACE_BYTES_PER_RAY = 128
+FF_FIXED_BYTES = 16 << 20
 
-    Upper bound from the number of non-zeros, nnz <= min(N s, N^2) (each sample hits at most
-    one patch): the COO triplets of one estimate (int64 row, int64 column, float64 value: 24 B
-    each), its CSR (float64 value + int64 index: 16 B, plus the row pointer), the symmetrised
-    copies of the reciprocity correction (G, G^T, G + G^T, D G D and the result; G + G^T has up
-    to min(2 nnz, N^2) entries) and the fixed per-chunk ray workspace (origins, directions and
-    normals in float64 and float32, hits, indices: about 200 B per ray of a chunk of 2^20).
+
+def form_factor_index_factor(n_entries: float) -> float:
+    """How much larger a matrix of ``n_entries`` is than the 12 B per entry above: 1, or 1.5
+    past 2^31 entries, where scipy's sparse indices become int64 (8 B value + 8 B index)."""
+    return 1.5 if n_entries >= 2 ** 31 else 1.0
+
+
+def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
+    """Peak memory of estimating and correcting an N x N sparse form-factor matrix, bytes.
+
+    ``FF_PEAK_BYTES_PER_RAY`` per sample, the samples capped at N^2 (each sample hits at most
+    one patch, so nnz <= min(N s, N^2)), plus the ray workspace (``FF_WORKSPACE_BYTES_PER_RAY``
+    per ray of the first 2^20) and ``FF_FIXED_BYTES``.
 
     Parameters
     ----------
@@ -222,13 +242,9 @@ def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
     """
     N = int(n_patches)
     s = int(samples_per_patch)
-    nnz = min(N * s, N * N)
-    nnz_sym = min(2 * nnz, N * N)
-    coo = 24 * nnz
-    csr = 16 * nnz + 8 * (N + 1)
-    correction = 2 * csr + 3 * (16 * nnz_sym + 8 * (N + 1))
-    workspace = 200 * min(N * s, _RAY_CHUNK)
-    return int(coo + csr + correction + workspace + 64 * N)
+    samples = min(N * s, N * N)
+    workspace = FF_WORKSPACE_BYTES_PER_RAY * min(N * s, _RAY_CHUNK) + FF_FIXED_BYTES
+    return int(form_factor_index_factor(samples) * FF_PEAK_BYTES_PER_RAY * samples + workspace + 64 * N)
 
 
 def _physical_memory_bytes() -> int:

@@ -61,7 +61,7 @@ from ..raycast import default_threads, thread_pool
 from ..luminaires.base import DirectResult
 
 __all__ = ["InfluenceBounds", "influence_bounds", "CullReport", "culled_direct", "PASS1_SAFETY", "culling_summary",
-           "budget_class", "MINOR_SHARE", "MINOR_CLASSES"]
+           "budget_class", "MINOR_SHARE", "MINOR_CLASSES", "kept_pair_share"]
 
 #: Pass 1 skips while the skipped bound sum is <= tol / PASS1_SAFETY of the kept pairs' estimated
 #: unoccluded value (a margin for occlusion and the estimate's error; receivers that then miss
@@ -669,6 +669,49 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     report = CullReport(tol, skipped, J - np.count_nonzero(keep, axis=1), np.count_nonzero(skipped > 0, axis=1), achieved,
                         evaluated, P * J, len(fail), roulette_share, n_roulette[0], n_roulette[1], roulette_var)
     return E, near, err, exact, qbound, report
+
+
+#: Receivers sampled by :func:`kept_pair_share` (the memory guard's estimate of the kept pairs).
+KEPT_SHARE_SAMPLE = 4096
+
+
+def kept_pair_share(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel], tolerance: float,
+                    rng: np.random.Generator, n_sample: int = KEPT_SHARE_SAMPLE) -> float:
+    """Share of the (receiver, luminaire) pairs that culling evaluates, sampled, dimensionless.
+
+    Pass 1's selection (:func:`first_pass_keep`, no shadow rays) on ``n_sample`` receivers drawn
+    without replacement; returned is an upper estimate: the sampled share plus three binomial
+    standard errors plus 1 / n_sample, times 1.5 for pass 2's re-opened pairs, at most 1.
+    The memory guard (:mod:`luxsim.memory_guard`) sizes the kept pairs' work arrays by it.
+
+    Parameters
+    ----------
+    points_m, normals : ndarray (P, 3)
+        Receivers, world metres, unit normals.
+    models : list of LuminaireModel
+    tolerance : float
+        The culling tolerance (> 0).
+    rng : numpy.random.Generator
+        The sample's draws (its own stream: nothing else reads it).
+    n_sample : int
+        Receivers sampled.
+
+    Returns
+    -------
+    float
+        In (0, 1].
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    P, J = len(pts), len(models)
+    if P == 0 or J == 0:
+        return 1.0
+    idx = rng.choice(P, size=min(int(n_sample), P), replace=False) if P > n_sample else np.arange(P)
+    nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)[idx]
+    b, est = influence_bounds(models).bounds_and_estimates(pts[idx], nrm)
+    share = float(first_pass_keep(b, est, float(tolerance) / PASS1_SAFETY).mean())
+    n = len(idx)
+    upper = share + 3.0 * np.sqrt(share * (1.0 - share) / n) + 1.0 / n
+    return float(min(1.0, 1.5 * upper))
 
 
 def culling_summary(patches: CullReport | None, sensors: CullReport | None,
