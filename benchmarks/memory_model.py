@@ -118,6 +118,7 @@ def guard_estimates(stage: str, scene, q, res, mesh_error: bool) -> list:
     pts = np.concatenate([g.points_m for g in grids])
     nrm = np.concatenate([g.normals for g in grids])
     share = pipeline.culling_kept_share(scene, q, res.internals["patches"], pts, nrm, res.seed)
+    print(f"  culling's sampled share of evaluated pairs (patches, sensors): {share}")
     edge, bands = res.patches["edge_m"], res.spectral["bands"]
     est = estimate_memory(scene, q, edge, len(pts), bands, n_patches=res.patches["count"],
                           n_uniform=res.patches["uniform_count"], kept_share=share)

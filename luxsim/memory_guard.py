@@ -76,6 +76,7 @@ from .transport.formfactors import (FF_KEPT_BYTES_PER_RAY, estimate_form_factor_
                                    form_factor_index_factor)
 
 __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "companion_estimates", "solve_peak_bytes",
+           "direct_stage_bytes",
            "available_memory_bytes", "count_patches",
            "DEFAULT_SHARE", "parse_memory"]
 
@@ -231,6 +232,39 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
     return int(min(n + n_cl, 2 ** 62))
 
 
+def direct_stage_bytes(receivers: int, luminaires: int, shadow_rays: int, culled: bool, kept_share: float = 1.0,
+                       workers: int | None = None) -> int:
+    """Peak of one direct-light evaluation (:func:`luxsim.transport.direct.direct_illuminance`), bytes.
+
+    The dense (receiver, luminaire) arrays (``DIRECT_DENSE_BYTES`` per pair with culling,
+    ``DIRECT_DENSE_BYTES_UNCULLED`` without), the evaluated pairs' work arrays
+    (``DIRECT_KEPT_PAIR_BYTES`` x ``kept_share`` per pair, with culling) and, per worker thread
+    or process, one luminaire's call: its shadow rays in chunks (``DIRECT_BYTES_PER_SHADOW_RAY``
+    each, at most ``DIRECT_CALL_FIXED_BYTES``) and ``DIRECT_CALL_BYTES_PER_RECEIVER`` per receiver.
+
+    Parameters
+    ----------
+    receivers, luminaires : int
+    shadow_rays : int
+        Shadow rays per (receiver, luminaire) pair.
+    culled : bool
+        Light culling is on (and there is more than one luminaire).
+    kept_share : float
+        Share of the pairs culling evaluates (:func:`luxsim.transport.light_culling.kept_pair_share`).
+    workers : int, optional
+        Evaluations side by side; default the threads' or processes' number, the larger.
+
+    Returns
+    -------
+    int
+    """
+    P, J = int(receivers), max(1, int(luminaires))
+    w = max(default_threads(), default_processes()) if workers is None else int(workers)
+    pairs = DIRECT_DENSE_BYTES + DIRECT_KEPT_PAIR_BYTES * float(kept_share) if culled else DIRECT_DENSE_BYTES_UNCULLED
+    rays = min(DIRECT_CALL_FIXED_BYTES, DIRECT_BYTES_PER_SHADOW_RAY * P * int(shadow_rays))
+    return int(pairs * P * J + w * (rays + DIRECT_CALL_BYTES_PER_RECEIVER * P))
+
+
 def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, bands: int = 1,
                     n_patches: int | None = None, adaptive_share: float = ADAPTIVE_SPLIT_SHARE,
                     n_uniform: int | None = None, companion: bool = False,
@@ -286,10 +320,7 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     share_p, share_s = (1.0, 1.0) if kept_share is None else kept_share
 
     def direct_peak(receivers: int, shadow_rays: int, share: float) -> int:
-        """Dense pairs, the evaluated pairs' work arrays and each worker's largest luminaire call."""
-        pairs = DIRECT_DENSE_BYTES + DIRECT_KEPT_PAIR_BYTES * share if culled else DIRECT_DENSE_BYTES_UNCULLED
-        rays = min(DIRECT_CALL_FIXED_BYTES, DIRECT_BYTES_PER_SHADOW_RAY * receivers * shadow_rays)
-        return int(pairs * receivers * J + workers * (rays + DIRECT_CALL_BYTES_PER_RECEIVER * receivers))
+        return direct_stage_bytes(receivers, J, shadow_rays, culled, share, workers)
 
     patch_rays = max(q.emitter_subdivision ** 2, q.shadow_samples)  # shadow rays per patch point and luminaire
     ff_rays = float(N) * q.rays_per_patch

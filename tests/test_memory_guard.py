@@ -213,3 +213,36 @@ def test_each_stage_estimate_covers_its_traced_peak(tmp_path, monkeypatch, quali
         for name in ("form_factors", "solve"):
             assert estimates[0].bytes_by_stage[name] <= 2.5 * stages[(0, name)]["peak"], name
         assert total <= 2.5 * whole, (total, whole)
+
+
+@pytest.mark.parametrize("tol", [1e-2, 0.0])
+def test_direct_light_estimate_covers_its_traced_peak(monkeypatch, tol):
+    """Where the (receiver, luminaire) pairs dominate -- 40 000 receivers under a 300 m row of 200
+    point sources, 8 M pairs -- the traced peak of the direct light is at most the guard's
+    estimate (with the culling's sampled share of evaluated pairs) and at least 40 % of it.
+    Without culling every pair is evaluated on the dense arrays alone."""
+    import tracemalloc
+    from luxsim.luminaires import luminaire_model
+    from luxsim.memory_guard import direct_stage_bytes
+    from luxsim.transport.direct import direct_illuminance
+    from luxsim.transport.light_culling import kept_pair_share
+    from scenes import point_source
+    monkeypatch.setenv("LUXSIM_PROCESSES", "1")  # a forked worker's allocations are not traced
+    rng = np.random.default_rng(3)
+    lums = [point_source((1.5 * i + 0.5, 1.5, 3.0), float(rng.uniform(500, 5000)), path=f"/P{i}") for i in range(200)]
+    n = 40_000
+    pts = np.column_stack([rng.uniform(0, 300, n), rng.uniform(0, 3, n), np.zeros(n)])
+    nrm = np.tile([0.0, 0.0, 1.0], (n, 1))
+    share = kept_pair_share(pts, nrm, [luminaire_model(l) for l in lums], tol, np.random.default_rng(4)) if tol else 1.0
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        out = direct_illuminance(pts, nrm, lums, None, np.random.default_rng(0), light_cull=tol, return_bound=True,
+                                 return_stderr=True, return_culling=True)
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    est = direct_stage_bytes(n, len(lums), 1, culled=tol > 0, kept_share=share)
+    print(f"\ntol {tol}: kept share {share:.3f}, traced peak {peak / 2**20:.0f} MiB, estimate {est / 2**20:.0f} MiB")
+    assert out[0].shape == (n, len(lums))
+    assert 0.4 * est <= peak <= est
