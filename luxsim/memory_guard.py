@@ -45,8 +45,8 @@ form_factors   :func:`luxsim.transport.formfactors.estimate_form_factor_memory` 
 gather         8 B per gather ray kept, + ``GATHER_BYTES_PER_RAY`` per ray up to ``RAY_WORKSPACE_BYTES``
 solve          ``SOLVE_PEAK_BYTES_PER_RAY`` per form-factor ray (the symmetric weighted operator
                of the conjugate gradients is built per solve) + ``SOLVER_VECTORS`` vectors of
-               N x bands + the gather's (sensors x rays x bands) values
-results        ``RESULTS_BYTES`` (grid statistics, tables)
+               N x bands (kept) + the gather's (sensors x rays x bands) values
+results        ``RESULTS_BYTES`` + ``RESULTS_BYTES_PER_SENSOR`` per sensor (grid statistics, tables)
 =============  =================================================================================
 
 The estimate is compared with ``max_memory_bytes`` (default: :data:`DEFAULT_SHARE` of the
@@ -125,8 +125,10 @@ GATHER_BYTES_PER_RAY = 128
 #: before the mean reused the indices).
 SOLVE_PEAK_BYTES_PER_RAY = 72
 SOLVER_VECTORS = 12
-#: The results' grids, statistics and tables (measured 44 MiB, independent of the scene).
+#: The results' grids, statistics and tables: a fixed part (measured 44 MiB on the first solve of
+#: a process) and per sensor (measured 68 MiB at 36 864 sensors).
 RESULTS_BYTES = 64 * _MIB
+RESULTS_BYTES_PER_SENSOR = 2048
 _GIB = float(1 << 30)
 
 
@@ -181,20 +183,22 @@ class MemoryEstimate:
 
 def solve_peak_bytes(estimates: list[MemoryEstimate]) -> int:
     """Peak of solves run one after another, each one's products kept: the largest
-    ``kept so far + a stage's peak`` over all stages in order, bytes.  The solves
-    (``"solve"``) of every estimate but the first come last, as the mesh-error companions are
-    prepared first and solved after."""
-    order = [(e, k) for i, e in enumerate(estimates) for k in e.bytes_by_stage if not (i and k in _LATE)]
-    order += [(e, k) for e in estimates[1:] for k in e.bytes_by_stage if k in _LATE]
+    ``kept so far + a stage's peak`` over all stages in the pipeline's order, bytes.
+
+    The first estimate is the fine mesh; the others (the mesh-error companions) are prepared
+    after its solve, and solved after all of them are prepared; the fine mesh's results come
+    last."""
+    fine, rest = estimates[0], estimates[1:]
+    order = [(fine, k) for k in fine.bytes_by_stage if k != "results"]
+    order += [(e, k) for e in rest for k in e.bytes_by_stage if k not in ("solve", "results")]
+    order += [(e, k) for e in rest for k in e.bytes_by_stage if k == "solve"]
+    order += [(fine, k) for k in fine.bytes_by_stage if k == "results"]
     kept = 0
     peak = 0
     for e, k in order:
         peak = max(peak, kept + int(e.bytes_by_stage[k]))
         kept += int(e.kept_by_stage.get(k, 0))
     return int(min(peak, 2 ** 62))
-
-
-_LATE = ("solve", "results")
 
 
 def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.0) -> int:
@@ -351,8 +355,9 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     peak["form_factors"] = ff_peak
     peak["gather"] = kept["gather"] + min(RAY_WORKSPACE_BYTES, GATHER_BYTES_PER_RAY * S * gather_rays)
     peak["solve"] = solve_peak + 8 * SOLVER_VECTORS * N * K + 3 * 8 * S * gather_rays * K
+    kept["solve"] = 8 * SOLVER_VECTORS * N * K  # the solution, its halves' and its bounds' radiosities
     if not companion:
-        peak["results"] = RESULTS_BYTES
+        peak["results"] = RESULTS_BYTES + RESULTS_BYTES_PER_SENSOR * S
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
             "sensor_direct": 0.0 if companion else float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
     pending = n_patches is None and float(adaptive_share) == 0.0 and q.adaptive_levels > 0

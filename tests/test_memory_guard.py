@@ -182,6 +182,10 @@ def test_the_peak_adds_each_stage_to_what_the_stages_before_keep():
     big_solve = MemoryEstimate(3, 3, bytes_by_stage={"mesh": 1, "form_factors": 30, "solve": 80},
                                kept_by_stage={"mesh": 1, "form_factors": 10})
     assert solve_peak_bytes([fine, big_solve]) == 45 + 11 + 80  # after every mesh's products
+    with_results = MemoryEstimate(10, 10, bytes_by_stage={"mesh": 5, "form_factors": 100, "solve": 60, "results": 70},
+                                  kept_by_stage={"mesh": 5, "form_factors": 40})
+    assert solve_peak_bytes([with_results]) == 45 + 70
+    assert solve_peak_bytes([with_results, comp]) == 45 + 11 + 70  # the fine mesh's results come last
 
 
 @pytest.mark.parametrize("quality", ["draft", "standard"])
