@@ -444,7 +444,7 @@ def check_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, max_me
     if total > limit:
         also = (f"; with the mesh-error companions at patch edges {', '.join(f'{e:g}' for e in companion_edges_m)} m "
                 f"the solve's peak is {total / _GIB:.1f} GiB (--no-mesh-error leaves them out)"
-                if companions else "")
+                if total > est.total_bytes else "")  # named only where they raise the peak
         raise MemoryLimitError("--max-memory", (
             f"this solve would need {'at least' if est.subdivision_pending else 'about'} {est.describe()} at patch edge "
             f"{edge_m:g} m{also}, over the limit of "
