@@ -72,6 +72,7 @@ from .raycast import default_threads
 from .sampling import triangle_areas
 from .scene import Scene
 from .hierarchy import DEFAULT_SAMPLES as HIERARCHY_SAMPLES, estimate_hierarchy_memory
+from .transport.direct import PAIR_BLOCK
 from .transport.formfactors import (FF_KEPT_BYTES_PER_RAY, estimate_form_factor_memory,
                                    form_factor_index_factor)
 
@@ -345,9 +346,15 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     peak = {"mesh": MESH_PEAK_BYTES * n_uniform,
             "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1)}
     if q.adaptive_levels:
-        peak["adaptive"] = direct_peak(4 * n_uniform, patch_rays, share_p) + PATCH_BYTES * N
+        probes = 4 * n_uniform  # in calls of at most PAIR_BLOCK pairs (the pipeline's probe)
+        peak["adaptive"] = direct_peak(min(probes, max(1, PAIR_BLOCK // J)), patch_rays, share_p) + PATCH_BYTES * N
         kept["adaptive"] = PATCH_BYTES * (N - n_uniform)  # the subdivided mesh replaces the uniform one
-    peak["patch_direct"] = direct_peak(pts, patch_rays, share_p)  # the dense arrays outweigh their patch means
+    # blocks of whole patches of at most PAIR_BLOCK pairs (luxsim.transport.patch_direct); with more
+    # than one, the patch means (and the skipped bounds' concatenation) are alive beside a block
+    k = max(1, q.direct_points_per_patch)
+    block = min(pts, max(1, PAIR_BLOCK // (k * J)) * k)
+    means = kept["patch_direct"] + 8 * N * J if block < pts else 0
+    peak["patch_direct"] = direct_peak(block, patch_rays, share_p) + means + 48 * pts  # + the points, normals
     if not companion:
         kept["sensor_direct"] = DIRECT_KEPT_SENSOR_BYTES * S * J
         peak["sensor_direct"] = direct_peak(S, max(q.sensor_shadow_rays, q.shadow_samples), share_s)  # kept: its own arrays

@@ -56,7 +56,7 @@ from .scene_checks import check_scene
 from .seeds import stage_rng
 from .spectral import spectral_setup
 from .target import solve_to_target
-from .transport.direct import (PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, ROULETTE_MIN_LUMINAIRES,
+from .transport.direct import (PAIR_BLOCK, PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, ROULETTE_MIN_LUMINAIRES,
                                SENSOR_NEAR_FIELD_SIDES, direct_illuminance)
 from .transport.formfactors import split_form_factors
 from .transport.light_culling import culling_summary, kept_pair_share
@@ -192,11 +192,15 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         rng_adaptive = stage_rng(seed, "adaptive")
 
         def direct_probe(points, normals, occluders):
-            return direct_illuminance(points, normals, scene.luminaires, RayCaster(occluders), rng_adaptive,
-                                      q.emitter_subdivision, q.shadow_samples,
-                                      far_field_tolerance=PROBE_FAR_FIELD_TOLERANCE,
-                                      light_cull=max(q.light_cull, PROBE_LIGHT_CULL) if q.light_cull > 0 else 0.0
-                                      ).sum(axis=1)
+            probe_caster = RayCaster(occluders)
+            step = max(1, PAIR_BLOCK // len(scene.luminaires))  # points per call: its dense arrays bounded
+            return np.concatenate([
+                direct_illuminance(points[s:s + step], normals[s:s + step], scene.luminaires, probe_caster,
+                                   rng_adaptive, q.emitter_subdivision, q.shadow_samples,
+                                   far_field_tolerance=PROBE_FAR_FIELD_TOLERANCE,
+                                   light_cull=max(q.light_cull, PROBE_LIGHT_CULL) if q.light_cull > 0 else 0.0
+                                   ).sum(axis=1)
+                for s in range(0, max(len(points), 1), step)])
 
         patches = adaptive_subdivision(scene, patches, direct_probe, q.adaptive_levels, q.adaptive_threshold)
         check_memory(scene, q, edge, len(sensor_pts), max_memory_bytes, bands=setup.K, n_patches=patches.n,

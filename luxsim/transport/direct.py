@@ -35,7 +35,7 @@ from ..raycast import RayCaster
 from ..scene import Luminaire
 from .light_culling import culled_direct
 
-__all__ = ["direct_illuminance", "FAR_FIELD_TOLERANCE", "PATCH_FAR_FIELD_TOLERANCE", "PROBE_FAR_FIELD_TOLERANCE",
+__all__ = ["PAIR_BLOCK", "direct_illuminance", "FAR_FIELD_TOLERANCE", "PATCH_FAR_FIELD_TOLERANCE", "PROBE_FAR_FIELD_TOLERANCE",
            "SENSOR_NEAR_FIELD_SIDES", "PROBE_LIGHT_CULL", "MINOR_PAIR_MIN_RAYS",
            "ROULETTE_MIN_LUMINAIRES"]
 
@@ -67,6 +67,15 @@ room of a few panels) is worth more than the saving."""
 PROBE_LIGHT_CULL = 1e-2
 """Light-culling tolerance of the adaptive-subdivision probe when culling is on (the larger of
 this and the preset's ``light_cull``): its values only decide which patches to split."""
+
+
+#: Most (receiver, luminaire) pairs one direct-light call holds: callers that reduce the result
+#: (the patches' means over their points, the subdivision probes' sums over the luminaires) call
+#: :func:`direct_illuminance` on blocks of receivers of at most this many pairs, so its dense
+#: (receiver, luminaire) arrays stay bounded (2^27 pairs: ~5 GiB of them at 40 B).  Up to this
+#: many there is one block, and the result is the unblocked one bit for bit.  A count of pairs,
+#: not of bytes available: the blocks, and so the random draws, depend on the scene only.
+PAIR_BLOCK = 1 << 27
 
 
 def direct_illuminance(points_m: np.ndarray, normals: np.ndarray, luminaires: list[Luminaire],

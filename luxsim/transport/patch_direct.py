@@ -8,7 +8,7 @@ from ..mesh import Patches, patch_points
 from ..raycast import RayCaster
 from ..sampling import points_on_triangles
 from ..scene import Luminaire
-from .direct import PATCH_FAR_FIELD_TOLERANCE, direct_illuminance
+from .direct import PAIR_BLOCK, PATCH_FAR_FIELD_TOLERANCE, direct_illuminance
 
 __all__ = ["patch_direct_illuminance"]
 
@@ -75,28 +75,70 @@ def patch_direct_illuminance(patches: Patches, luminaires: list[Luminaire], cast
     if len(cl):  # clusters: the triangle rows above are stand-ins; their points are redone below
         keep = np.repeat(~patches.is_cluster, k)
         pts, nrm = pts[keep], nrm[keep]
-    E, bound, report = direct_illuminance(pts, nrm, luminaires, caster, rng, emitter_subdivision, shadow_samples,
-                                          return_bound=True, far_field_tolerance=far_field_tolerance,
-                                          light_cull=light_cull, return_culling=True, roulette_share=roulette_share)
+    # the plain patches' means over their k points, in blocks of at most PAIR_BLOCK pairs
+    E, bound, report = _patch_means(pts, nrm, k, luminaires, caster, rng, emitter_subdivision, shadow_samples,
+                                    far_field_tolerance, light_cull, roulette_share)
     if len(cl):
-        full_E = np.zeros((patches.n * k, E.shape[1]))
+        plain = ~patches.is_cluster
+        full_E = np.zeros((patches.n, E.shape[1]))
         full_b = np.zeros_like(full_E)
-        full_E[keep], full_b[keep] = E, bound
+        full_E[plain], full_b[plain] = E, bound
         n_cl = max(n, CLUSTER_DIRECT_POINTS)
         E_c, b_c, rep_c = _cluster_direct(patches, cl, luminaires, caster, rng, n_cl, emitter_subdivision,
                                           shadow_samples, far_field_tolerance, light_cull, roulette_share)
-        E = full_E.reshape(patches.n, k, -1).mean(axis=1)
-        bound = full_b.reshape(patches.n, k, -1).mean(axis=1)
-        E[cl], bound[cl] = E_c, b_c
+        full_E[cl], full_b[cl] = E_c, b_c
         if culling_out is not None:
-            culling_out.append(_merge_reports(report, rep_c, keep, cl, patches.n, k, n_cl))
-        return (E, bound) if return_bound else E
-    E = E.reshape(patches.n, k, -1).mean(axis=1)
+            culling_out.append(_merge_reports(report, rep_c, plain, cl, patches.n))
+        return (full_E, full_b) if return_bound else full_E
     if culling_out is not None:
-        culling_out.append(report.mean_over(k) if report is not None else None)
+        culling_out.append(report)
     if return_bound:
-        return E, bound.reshape(patches.n, k, -1).mean(axis=1)
+        return E, bound
     return E
+
+
+def _patch_means(pts: np.ndarray, nrm: np.ndarray, k: int, luminaires, caster, rng, emitter_subdivision: int,
+                 shadow_samples: int, far_field_tolerance: float, light_cull: float, roulette_share: float):
+    """Direct light at points grouped ``k`` per patch, as the patches' means: E, bound (M, J) lx
+    and the culling report of the patch means (None without culling).  The points go to
+    :func:`~luxsim.transport.direct.direct_illuminance` in blocks of whole patches of at most
+    :data:`~luxsim.transport.direct.PAIR_BLOCK` pairs, one after another on ``rng``; with one block
+    the values are the unblocked ones bit for bit (each patch's mean is its own rows')."""
+    J = len(luminaires)
+    M = len(pts) // k
+    per_block = max(1, PAIR_BLOCK // max(k * J, 1))  # patches
+    E = np.zeros((M, J))
+    bound = np.zeros((M, J))
+    reports = []
+    for s in range(0, max(M, 1), per_block):
+        e = min(s + per_block, M)
+        E_b, b_b, rep = direct_illuminance(pts[s * k:e * k], nrm[s * k:e * k], luminaires, caster, rng,
+                                           emitter_subdivision, shadow_samples, return_bound=True,
+                                           far_field_tolerance=far_field_tolerance, light_cull=light_cull,
+                                           return_culling=True, roulette_share=roulette_share)
+        E[s:e] = E_b.reshape(e - s, k, J).mean(axis=1)
+        bound[s:e] = b_b.reshape(e - s, k, J).mean(axis=1)
+        reports.append(rep.mean_over(k) if rep is not None else None)
+        del E_b, b_b, rep
+    return E, bound, _concatenate_reports(reports)
+
+
+def _concatenate_reports(reports: list):
+    """One culling report of consecutive blocks of receivers (None without culling)."""
+    from .light_culling import CullReport
+    parts = [r for r in reports if r is not None]
+    if not parts:
+        return None
+    if len(parts) == 1:
+        return parts[0]
+    rv = parts[0].roulette_variance_lux2
+    return CullReport(parts[0].tolerance, np.concatenate([r.skipped_bound_lux for r in parts]),
+                      np.concatenate([r.n_culled for r in parts]), np.concatenate([r.n_culled_positive for r in parts]),
+                      max(r.achieved_relative for r in parts), sum(r.pairs_evaluated for r in parts),
+                      sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts),
+                      parts[0].roulette_share, sum(r.roulette_pairs for r in parts),
+                      sum(r.roulette_evaluated for r in parts),
+                      None if rv is None else np.concatenate([r.roulette_variance_lux2 for r in parts]))
 
 
 #: Points per cluster of input triangles (at least; more when the preset asks for more): a
@@ -109,7 +151,7 @@ def _cluster_direct(patches: Patches, cl: np.ndarray, luminaires, caster, rng, n
                     roulette_share: float = 0.0) -> tuple[np.ndarray, np.ndarray, object]:
     """Mean direct illuminance over each cluster ``cl``: stratified points on its member triangles
     (area-weighted), each with its member's normal (the cluster's flux per area), lx; with the
-    quadrature bound and the points' culling report (None without culling)."""
+    quadrature bound and the culling report of the cluster means (None without culling)."""
     pts = np.zeros((len(cl), n, 3))
     nrm = np.zeros((len(cl), n, 3))
     # patch_points works on a range; clusters are contiguous after the plain front patches, but
@@ -120,36 +162,30 @@ def _cluster_direct(patches: Patches, cl: np.ndarray, luminaires, caster, rng, n
         p, q = patch_points(patches, int(r[0]), int(r[-1]) + 1, n, rng)
         pts[at:at + len(r)], nrm[at:at + len(r)] = p, q
         at += len(r)
-    E, bound, report = direct_illuminance(pts.reshape(-1, 3), nrm.reshape(-1, 3), luminaires, caster, rng,
-                                          emitter_subdivision, shadow_samples, return_bound=True,
-                                          far_field_tolerance=far_field_tolerance, light_cull=light_cull,
-                                          return_culling=True, roulette_share=roulette_share)
-    return E.reshape(len(cl), n, -1).mean(axis=1), bound.reshape(len(cl), n, -1).mean(axis=1), report
+    return _patch_means(pts.reshape(-1, 3), nrm.reshape(-1, 3), n, luminaires, caster, rng, emitter_subdivision,
+                        shadow_samples, far_field_tolerance, light_cull, roulette_share)
 
 
-def _merge_reports(plain, clusters, keep: np.ndarray, cl: np.ndarray, n_patches: int, k: int, n_cl: int):
-    """One per-patch culling report from the plain patches' points (``k`` per patch, rows
-    ``keep``) and the clusters' points (``n_cl`` per cluster ``cl``): patch means of the skipped
-    bounds (the mean of the points' bounds bounds the error of their mean), counts per point."""
+def _merge_reports(plain, clusters, plain_rows: np.ndarray, cl: np.ndarray, n_patches: int):
+    """One per-patch culling report from the plain patches' and the clusters' (``cl``) reports,
+    both already patch means of their points' skipped bounds (the mean of the points' bounds
+    bounds the error of their mean); counts per point."""
     from .light_culling import CullReport
     if plain is None and clusters is None:
         return None
     J = (plain if plain is not None else clusters).skipped_bound_lux.shape[1]
-    full = np.zeros((n_patches * k, J))
+    sk = np.zeros((n_patches, J))
     if plain is not None:
-        full[keep] = plain.skipped_bound_lux
-    sk = full.reshape(n_patches, k, J).mean(axis=1)
+        sk[plain_rows] = plain.skipped_bound_lux
     rv = None
     if any(r is not None and r.roulette_variance_lux2 is not None for r in (plain, clusters)):
-        rv_points = np.zeros(n_patches * k)
+        rv = np.zeros(n_patches)
         if plain is not None and plain.roulette_variance_lux2 is not None:
-            rv_points[keep] = plain.roulette_variance_lux2
-        rv = rv_points.reshape(n_patches, k).sum(axis=1) / (k * k)
+            rv[plain_rows] = plain.roulette_variance_lux2
     if clusters is not None:
-        c_mean = clusters.mean_over(n_cl)
-        sk[cl] = c_mean.skipped_bound_lux
-        if rv is not None and c_mean.roulette_variance_lux2 is not None:
-            rv[cl] = c_mean.roulette_variance_lux2
+        sk[cl] = clusters.skipped_bound_lux
+        if rv is not None and clusters.roulette_variance_lux2 is not None:
+            rv[cl] = clusters.roulette_variance_lux2
     parts = [r for r in (plain, clusters) if r is not None]
     return CullReport(parts[0].tolerance, sk, np.concatenate([r.n_culled for r in parts]),
                       np.concatenate([r.n_culled_positive for r in parts]),
