@@ -16,7 +16,10 @@ nothing special (``A / rho = A``; open scenes stay definite).
 
 This is solved by conjugate gradients with the Jacobi (diagonal) preconditioner, written here
 as a *block* CG over the ``K`` bands: the bands are independent CG runs with their own scalars,
-but share one sparse product ``G @ P`` per iteration (``K`` matvecs).  The CG residual relates to
+but share one sparse product ``G @ P`` per iteration (``K`` matvecs).  ``G`` is the symmetric
+part ``(diag(A) F + F^T diag(A)) / 2``; where ``diag(A) F`` is symmetric up to rounding (relative
+asymmetry <= ``ROUNDING_DEFECT``: every corrected form-factor matrix) the product is
+``A * (F @ P)`` itself, with no matrix built per solve.  The CG residual relates to
 the project's residual exactly: ``r_cg = (A / rho) * r``, so the relative residual flux is
 ``sum_ik rho_ik |r_cg,ik| / sum A rho E0``; each band stops when its share is below
 ``safety * tol * (its first-bounce flux)``, then the true residual is recomputed from scratch
@@ -41,12 +44,16 @@ from scipy.sparse.linalg import LinearOperator, gmres
 
 from ._common import Callback, Monitor, RadiosityProblem, SolveOutcome
 
-__all__ = ["krylov", "reciprocity_defect", "DEFAULT_MAX_ITERATIONS", "SYMMETRY_TOL"]
+__all__ = ["krylov", "reciprocity_defect", "DEFAULT_MAX_ITERATIONS", "SYMMETRY_TOL", "ROUNDING_DEFECT"]
 
 #: Default cap on CG (or inner GMRES) iterations.
 DEFAULT_MAX_ITERATIONS = 10_000
 #: Relative asymmetry of ``diag(A) F`` up to which CG (on the symmetrised matrix) is used.
 SYMMETRY_TOL = 1e-8
+#: Relative asymmetry of ``diag(A) F`` that is rounding alone (every corrected form-factor matrix:
+#: 2-3e-16 measured): CG then multiplies by ``A * (F @ x)`` without building the symmetrised
+#: matrix -- no copy of F, no transpose per solve; the residual that stops it is the true one.
+ROUNDING_DEFECT = 1e-14
 _SAFETY = 0.5
 _MAX_RESTARTS = 8
 
@@ -161,7 +168,7 @@ def krylov(problem: RadiosityProblem, tol: float, max_iterations: int | None = N
     if solver is None:
         solver = "cg" if defect <= SYMMETRY_TOL else "gmres"
     if solver == "cg":
-        out = _block_pcg(problem, tol, cap, callback, initial)
+        out = _block_pcg(problem, tol, cap, callback, initial, defect)
     elif solver == "gmres":
         out = _gmres(problem, tol, cap, callback, initial)
     else:
@@ -181,19 +188,31 @@ def _start(problem: RadiosityProblem, initial: np.ndarray | None) -> np.ndarray:
 
 
 def _block_pcg(problem: RadiosityProblem, tol: float, cap: int,
-               callback: Callback | None, initial: np.ndarray | None = None) -> SolveOutcome:
+               callback: Callback | None, initial: np.ndarray | None = None,
+               defect: float | None = None) -> SolveOutcome:
     A = problem.areas[:, None]
     rho = problem.rho
-    Gs = _symmetric_weighted(problem)                  # exact G when F is reciprocal
+    if defect is not None and defect <= ROUNDING_DEFECT:  # A F is symmetric up to rounding: use it as it is
+        F = problem.F
+        G_diag = problem.areas * F.diagonal()
+
+        def g_times(V: np.ndarray) -> np.ndarray:
+            return A * (F @ V)
+    else:
+        Gs = _symmetric_weighted(problem)              # exact G when F is reciprocal
+        G_diag = Gs.diagonal()
+
+        def g_times(V: np.ndarray) -> np.ndarray:
+            return Gs @ V
     pos = rho > 0.0
     dvec = np.where(pos, A / np.where(pos, rho, 1.0), 1.0)
-    Minv = 1.0 / np.where(pos, dvec - Gs.diagonal()[:, None], 1.0)   # > 0, see module doc
+    Minv = 1.0 / np.where(pos, dvec - G_diag[:, None], 1.0)   # > 0, see module doc
     posf = pos.astype(np.float64)
     ones = np.ones(problem.n_patches)                  # column sums as BLAS gemv
 
     def op(X: np.ndarray, c: np.ndarray) -> np.ndarray:
         Pm = posf[:, c]
-        return dvec[:, c] * X - Pm * (Gs @ (Pm * X))
+        return dvec[:, c] * X - Pm * g_times(Pm * X)
 
     mon = Monitor(callback)
     X = _start(problem, initial)
