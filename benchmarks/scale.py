@@ -156,8 +156,18 @@ def worker(stage: str, quality: str, seed: int, light_cull: float | None = None,
     try:  # the memory guard's estimate next to the measured peak
         from luxsim.memory_guard import estimate_memory
         from luxsim.quality import get_quality
-        est = estimate_memory(r.internals["scene"], get_quality(quality, cluster_max_angle_deg=cluster_max_angle_deg),
-                              p["edge_m"], out["sensors"], n_patches=p["count"])  # what the guard's second check sees
+        import luxsim.pipeline as pipeline
+        q = get_quality(quality, cluster_max_angle_deg=cluster_max_angle_deg, light_cull=light_cull)
+        share = {}
+        if hasattr(pipeline, "culling_kept_share"):  # the culling's sampled share, as the guard's last check
+            from luxsim.grids import grids_to_solve
+            from luxsim.observers import observer_grids
+            grids = grids_to_solve(r.internals["scene"], True)[0] + observer_grids(r.internals["scene"])
+            share = {"kept_share": pipeline.culling_kept_share(
+                r.internals["scene"], q, r.internals["patches"], np.concatenate([g.points_m for g in grids]),
+                np.concatenate([g.normals for g in grids]), seed)}
+        est = estimate_memory(r.internals["scene"], q, p["edge_m"], out["sensors"], n_patches=p["count"],
+                              **share)  # what the guard's last check sees
         out["mem_estimate_MiB"] = est.total_bytes / 2 ** 20
         out["patches_estimate"] = est.patches
     except ImportError:

@@ -672,7 +672,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
 
 
 #: Receivers sampled by :func:`kept_pair_share` (the memory guard's estimate of the kept pairs).
-KEPT_SHARE_SAMPLE = 4096
+KEPT_SHARE_SAMPLE = 2048
 
 
 def kept_pair_share(points_m: np.ndarray, normals: np.ndarray, models: list[LuminaireModel], tolerance: float,
