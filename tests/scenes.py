@@ -75,3 +75,20 @@ def merge_surfaces(*parts: Surfaces) -> Surfaces:
         P.append(np.full(len(s.triangles), k))
     return Surfaces(np.concatenate(V), np.concatenate(T), np.concatenate(M), np.concatenate(P),
                     [f"/Part{k}" for k in range(len(parts))])
+
+
+def clustered_floor_under_points() -> Scene:
+    """A 40 m x 4 m floor of 5 120 triangles (0.25 m quads: clustered into patches of a 1 m patch
+    edge, docs/clustering.md) under 20 point sources of 3000 lm 2.5 m up, and 40 sensors 0.75 m up
+    facing down (they see only the floor); rho 0.3.  No occluders: the direct light is exact and
+    uses no random numbers."""
+    kx, ky, s = 160, 16, 0.25
+    X, Y = np.meshgrid(np.arange(kx + 1) * s, np.arange(ky + 1) * s, indexing="ij")
+    V = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(kx), np.arange(ky), indexing="ij")
+    a = (i * (ky + 1) + j).ravel()
+    b, c, d = a + (ky + 1), a + (ky + 1) + 1, a + 1
+    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    floor = Surfaces(V, tri, np.zeros(len(tri), int), np.zeros(len(tri), int), ["/Floor"])
+    lums = [point_source((2.0 * k + 1.0, 2.0, 2.5), 3000.0, path=f"/P{k}") for k in range(20)]
+    return scene(floor, lums, [grid([[x, 2.0, 0.75] for x in np.linspace(0.5, 39.5, 40)], [[0, 0, -1]] * 40)], rho=0.3)

@@ -233,20 +233,12 @@ def test_clusters_are_culled_within_the_bound():
     light is exact and uses no random numbers, so both runs see the same points): every patch's
     culled direct light is low by at least 0 and at most light_cull of itself."""
     import luxsim
-    from luxsim.scene import Surfaces
+    from scenes import clustered_floor_under_points
 
-    kx, ky, s = 160, 16, 0.25
-    X, Y = np.meshgrid(np.arange(kx + 1) * s, np.arange(ky + 1) * s, indexing="ij")
-    V = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(kx), np.arange(ky), indexing="ij")
-    a = (i * (ky + 1) + j).ravel()
-    b, c, d = a + (ky + 1), a + (ky + 1) + 1, a + 1
-    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    floor = Surfaces(V, tri, np.zeros(len(tri), int), np.zeros(len(tri), int), ["/Floor"])
-    lums = [point_source((2.0 * k + 1.0, 2.0, 2.5), 3000.0, path=f"/P{k}") for k in range(20)]
     # sensors facing down see only the floor: their light is the patches' reflected direct light, so
     # the culling part of their ci95 is the clusters' skipped bounds through the gather
-    sc = scene(floor, lums, [grid([[x, 2.0, 0.75] for x in np.linspace(0.5, 39.5, 40)], [[0, 0, -1]] * 40)], rho=0.3)
+    sc = clustered_floor_under_points()
+    lums = sc.luminaires
     kw = dict(quality="draft", seed=2, mesh_error=False, patch_edge_m=1.0, light_roulette=0.0)
     cut = luxsim.solve(sc, light_cull=1e-2, **kw)
     full = luxsim.solve(sc, light_cull=0.0, **kw)

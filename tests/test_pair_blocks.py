@@ -14,22 +14,7 @@ import luxsim
 import luxsim.pipeline as pipeline
 import luxsim.transport.patch_direct as patch_direct
 from luxsim.quality import get_quality
-from luxsim.scene import Surfaces
-from scenes import box_surfaces, grid, point_source, rect_emitter, scene
-
-
-def _clustered_floor():
-    """A 40 m x 4 m floor of 5 120 triangles (clustered into 1 m patches) under 20 point sources."""
-    kx, ky, s = 160, 16, 0.25
-    X, Y = np.meshgrid(np.arange(kx + 1) * s, np.arange(ky + 1) * s, indexing="ij")
-    V = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(kx), np.arange(ky), indexing="ij")
-    a = (i * (ky + 1) + j).ravel()
-    b, c, d = a + (ky + 1), a + (ky + 1) + 1, a + 1
-    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    floor = Surfaces(V, tri, np.zeros(len(tri), int), np.zeros(len(tri), int), ["/Floor"])
-    lums = [point_source((2.0 * k + 1.0, 2.0, 2.5), 3000.0, path=f"/P{k}") for k in range(20)]
-    return scene(floor, lums, [grid([[x, 2.0, 0.75] for x in np.linspace(0.5, 39.5, 40)], [[0, 0, -1]] * 40)], rho=0.3)
+from scenes import box_surfaces, clustered_floor_under_points, grid, rect_emitter, scene
 
 
 def _empty_room():
@@ -39,13 +24,21 @@ def _empty_room():
     return scene(box_surfaces((12.0, 6.0, 2.8)), lums, [grid(pts, [[0, 0, 1]] * len(pts))], rho=0.5)
 
 
+def _counting(f, log: list):
+    """``f`` that appends the number of receivers of each call to ``log``."""
+    def counted(points, *a, **k):
+        log.append(len(points))
+        return f(points, *a, **k)
+    return counted
+
+
 @pytest.mark.parametrize("case, kw", [
     ("floor", dict(quality="standard", patch_edge_m=1.0)),  # clusters, 4+ points each, probes
     ("room", dict(quality="standard")),                      # plain patches, 4 points each, probes
     ("room", dict(quality="draft")),                         # centroids, roulette
 ])
 def test_blocked_direct_light_equals_one_block(monkeypatch, case, kw):
-    sc = _clustered_floor() if case == "floor" else _empty_room()
+    sc = clustered_floor_under_points() if case == "floor" else _empty_room()
     kw = dict(kw, seed=3, mesh_error=False, light_cull=1e-2)
     probed = []  # each solve's probe values (the adaptive subdivision's direct light)
     subdivide = pipeline.adaptive_subdivision
@@ -60,22 +53,9 @@ def test_blocked_direct_light_equals_one_block(monkeypatch, case, kw):
     monkeypatch.setattr(pipeline, "adaptive_subdivision", recording)
     probed.append([])
     one = luxsim.solve(sc, **kw)
-    calls = []
-    original = patch_direct.direct_illuminance
-
-    def counted(points, *a, **k):
-        calls.append(len(points))
-        return original(points, *a, **k)
-
-    monkeypatch.setattr(patch_direct, "direct_illuminance", counted)
-    probes = []
-    in_pipeline = pipeline.direct_illuminance
-
-    def counted_probe(points, *a, **k):
-        probes.append(len(points))
-        return in_pipeline(points, *a, **k)
-
-    monkeypatch.setattr(pipeline, "direct_illuminance", counted_probe)
+    calls, probes = [], []  # receivers per direct-light call: the patches', the pipeline's (probes, sensors)
+    monkeypatch.setattr(patch_direct, "direct_illuminance", _counting(patch_direct.direct_illuminance, calls))
+    monkeypatch.setattr(pipeline, "direct_illuminance", _counting(pipeline.direct_illuminance, probes))
     k = get_quality(kw["quality"]).direct_points_per_patch
     block = one.patches["count"] * k * len(sc.luminaires) // 6  # about six blocks of the patches' points
     monkeypatch.setattr(patch_direct, "PAIR_BLOCK", block)
