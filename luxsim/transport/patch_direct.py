@@ -107,19 +107,28 @@ def _patch_means(pts: np.ndarray, nrm: np.ndarray, k: int, luminaires, caster, r
     J = len(luminaires)
     M = len(pts) // k
     per_block = max(1, PAIR_BLOCK // max(k * J, 1))  # patches
-    E = np.zeros((M, J))
-    bound = np.zeros((M, J))
+    starts = range(0, max(M, 1), per_block)
+    E = bound = None  # with several blocks (M, J) arrays filled block by block; with one, its means
     reports = []
-    for s in range(0, max(M, 1), per_block):
+    for s in starts:
         e = min(s + per_block, M)
         E_b, b_b, rep = direct_illuminance(pts[s * k:e * k], nrm[s * k:e * k], luminaires, caster, rng,
                                            emitter_subdivision, shadow_samples, return_bound=True,
                                            far_field_tolerance=far_field_tolerance, light_cull=light_cull,
                                            return_culling=True, roulette_share=roulette_share)
-        E[s:e] = E_b.reshape(e - s, k, J).mean(axis=1)
-        bound[s:e] = b_b.reshape(e - s, k, J).mean(axis=1)
+        mean_E = E_b.reshape(e - s, k, J).mean(axis=1)
+        del E_b  # each point array goes as soon as its mean is made (the dense arrays are the peak)
+        mean_b = b_b.reshape(e - s, k, J).mean(axis=1)
+        del b_b
         reports.append(rep.mean_over(k) if rep is not None else None)
-        del E_b, b_b, rep
+        del rep
+        if len(starts) == 1:
+            E, bound = mean_E, mean_b
+        else:
+            if E is None:
+                E, bound = np.empty((M, J)), np.empty((M, J))
+            E[s:e], bound[s:e] = mean_E, mean_b
+        del mean_E, mean_b
     return E, bound, _concatenate_reports(reports)
 
 
