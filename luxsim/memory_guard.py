@@ -126,6 +126,7 @@ GATHER_BYTES_PER_RAY = 128
 #: before the mean reused the indices).
 SOLVE_PEAK_BYTES_PER_RAY = 72
 SOLVER_VECTORS = 12
+SOLVE_KEPT_BYTES_PER_PAIR = 2
 #: The results' grids, statistics and tables: a fixed part (measured 44 MiB on the first solve of
 #: a process) and per sensor (measured 68 MiB at 36 864 sensors).
 RESULTS_BYTES = 64 * _MIB
@@ -362,7 +363,9 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     peak["form_factors"] = ff_peak
     peak["gather"] = kept["gather"] + min(RAY_WORKSPACE_BYTES, GATHER_BYTES_PER_RAY * S * gather_rays)
     peak["solve"] = solve_peak + 8 * SOLVER_VECTORS * N * K + 3 * 8 * S * gather_rays * K
-    kept["solve"] = 8 * SOLVER_VECTORS * N * K  # the solution, its halves' and its bounds' radiosities
+    # the solution, its halves' and its bounds' radiosities, and what the evaluation keeps per (patch,
+    # luminaire) (measured 1.5-1.8 B at n = 4 standard and n = 16 draft)
+    kept["solve"] = 8 * SOLVER_VECTORS * N * K + SOLVE_KEPT_BYTES_PER_PAIR * N * J
     if not companion:
         peak["results"] = RESULTS_BYTES + RESULTS_BYTES_PER_SENSOR * S
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
