@@ -35,7 +35,8 @@ patch_direct   ``DIRECT_PAIR_BYTES`` per (receiving point, luminaire) pair (the 
                receiver of one luminaire's call (its chunked shadow rays and the emitter cells'
                factors); kept ``DIRECT_KEPT_PATCH_BYTES`` per (patch, luminaire)
 sensor_direct  the same at the sensors; kept ``DIRECT_KEPT_SENSOR_BYTES`` per (sensor, luminaire)
-escape         ``RAY_WORKSPACE_BYTES`` (the luminaires' flux check, rays in chunks)
+escape         ``ESCAPE_BYTES_PER_RAY`` per emission ray of one luminaire (the flux check casts one
+               batch per luminaire)
 form_factors   :func:`luxsim.transport.formfactors.estimate_form_factor_memory` (bytes per
                form-factor ray + two ray workspaces: the halves run side by side); kept
                ``FF_KEPT_BYTES_PER_RAY`` of that module (the mean and the two half-ray matrices:
@@ -63,7 +64,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .errors import InputError, MemoryLimitError
+from .energy import ESCAPE_RAYS
 from .gather import gather_rays_for
+from .luminaires import model_name
 from .cluster import cluster_angle_for
 from .mesh import cluster_parts, find_parallelograms  # the mesher's own selection: the count stays exact
 from .processes import default_processes
@@ -118,6 +121,8 @@ DIRECT_KEPT_SENSOR_BYTES = 34
 #: A ray-casting stage's chunked workspace (2^20 rays: origins, directions, hits; measured
 #: <= 100 MiB for the gather and the flux check).
 RAY_WORKSPACE_BYTES = 128 * _MIB
+#: The flux check's workspace per emission ray (one batch per luminaire), bytes.
+ESCAPE_BYTES_PER_RAY = 480
 #: The gather's workspace per ray of its first chunk (measured 75-100 B), bytes.
 GATHER_BYTES_PER_RAY = 128
 #: The solves (:meth:`luxsim.prepared.PreparedScene.evaluate`): per solve the conjugate
@@ -239,7 +244,7 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
 
 
 def direct_stage_bytes(receivers: int, luminaires: int, shadow_rays: int, culled: bool, kept_share: float = 1.0,
-                       workers: int | None = None) -> int:
+                       workers: int | None = None, photometric: bool = False) -> int:
     """Peak of one direct-light evaluation (:func:`luxsim.transport.direct.direct_illuminance`), bytes.
 
     The dense (receiver, luminaire) arrays (``DIRECT_DENSE_BYTES`` per pair with culling,
@@ -259,6 +264,10 @@ def direct_stage_bytes(receivers: int, luminaires: int, shadow_rays: int, culled
         Share of the pairs culling evaluates (:func:`luxsim.transport.light_culling.kept_pair_share`).
     workers : int, optional
         Evaluations side by side; default the threads' or processes' number, the larger.
+    photometric : bool
+        Some luminaire is a photometric web: its opening's quadrature points, not the shadow
+        rays, fill a call's chunks (measured 7.8 MiB for 55 receivers of the office example), so
+        the call's workspace is taken at its cap ``DIRECT_CALL_FIXED_BYTES``.
 
     Returns
     -------
@@ -267,7 +276,8 @@ def direct_stage_bytes(receivers: int, luminaires: int, shadow_rays: int, culled
     P, J = int(receivers), max(1, int(luminaires))
     w = max(default_threads(), default_processes()) if workers is None else int(workers)
     pairs = DIRECT_DENSE_BYTES + DIRECT_KEPT_PAIR_BYTES * float(kept_share) if culled else DIRECT_DENSE_BYTES_UNCULLED
-    rays = min(DIRECT_CALL_FIXED_BYTES, DIRECT_BYTES_PER_SHADOW_RAY * P * int(shadow_rays))
+    rays = (DIRECT_CALL_FIXED_BYTES if photometric
+            else min(DIRECT_CALL_FIXED_BYTES, DIRECT_BYTES_PER_SHADOW_RAY * P * int(shadow_rays)))
     return int(pairs * P * J + w * (rays + DIRECT_CALL_BYTES_PER_RECEIVER * P))
 
 
@@ -325,8 +335,10 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     culled = q.light_cull > 0 and len(scene.luminaires) > 1
     share_p, share_s = (1.0, 1.0) if kept_share is None else kept_share
 
+    photometric = any(model_name(lum) == "photometric" for lum in scene.luminaires)
+
     def direct_peak(receivers: int, shadow_rays: int, share: float) -> int:
-        return direct_stage_bytes(receivers, J, shadow_rays, culled, share, workers)
+        return direct_stage_bytes(receivers, J, shadow_rays, culled, share, workers, photometric)
 
     patch_rays = max(q.emitter_subdivision ** 2, q.shadow_samples)  # shadow rays per patch point and luminaire
     ff_rays = float(N) * q.rays_per_patch
@@ -359,7 +371,9 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     if not companion:
         kept["sensor_direct"] = DIRECT_KEPT_SENSOR_BYTES * S * J
         peak["sensor_direct"] = direct_peak(S, max(q.sensor_shadow_rays, q.shadow_samples), share_s)  # kept: its own arrays
-        peak["escape"] = RAY_WORKSPACE_BYTES
+        # one batch of emission rays per luminaire (luxsim.energy.direct_flux_by_rays): measured
+        # 280-384 B per ray (140 MiB for one luminaire's 2^19 rays, 96 MiB for two luminaires' 2^18)
+        peak["escape"] = ESCAPE_BYTES_PER_RAY * max(1024, ESCAPE_RAYS // J)
     peak["form_factors"] = ff_peak
     peak["gather"] = kept["gather"] + min(RAY_WORKSPACE_BYTES, GATHER_BYTES_PER_RAY * S * gather_rays)
     peak["solve"] = solve_peak + 8 * SOLVER_VECTORS * N * K + 3 * 8 * S * gather_rays * K
