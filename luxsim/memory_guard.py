@@ -356,7 +356,7 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
             "patch_direct": (DIRECT_KEPT_PATCH_BYTES if culled else 16) * N * J + (24 * pts if culled else 0),
             "form_factors": ff_kept,
             "gather": 8 * S * gather_rays}
-    peak = {"mesh": MESH_PEAK_BYTES * n_uniform,
+    peak = {"mesh": MESH_PEAK_BYTES * n_uniform + _MIB,  # + the mesher's fixed arrays (small scenes)
             "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1)}
     if q.adaptive_levels:
         probes = 4 * n_uniform  # in calls of at most PAIR_BLOCK pairs (the pipeline's probe)

@@ -148,8 +148,9 @@ def test_the_mesh_error_companions_count_before_meshing():
     from luxsim.mesh import patch_edge_for
     xy = np.stack(np.meshgrid(np.linspace(0.2, 3.8, 40), np.linspace(0.2, 2.8, 25)), -1).reshape(-1, 2)
     sensors = np.column_stack([xy, np.full(len(xy), 0.8)])
-    sc = scene(box_surfaces((4.0, 3.0, 2.8)), [rect_emitter((2.0, 1.5, 2.79), (0.6, 0.6), flux_lm=3000.0)],
-               [grid(sensors, np.tile([0.0, 0.0, 1.0], (len(sensors), 1)))])
+    panels = [rect_emitter((1.0 + 2.0 * (k % 2), 0.75 + 1.5 * (k // 2), 2.79), (0.6, 0.6), flux_lm=3000.0,
+                           path=f"/Panel{k}") for k in range(4)]  # four: the flux check's rays stay small
+    sc = scene(box_surfaces((4.0, 3.0, 2.8)), panels, [grid(sensors, np.tile([0.0, 0.0, 1.0], (len(sensors), 1)))])
     knobs = {"gather_rays": 4096}
     q = get_quality("draft", **knobs)
     solved = with_openings(sc)
@@ -250,3 +251,23 @@ def test_direct_light_estimate_covers_its_traced_peak(monkeypatch, tol):
     print(f"\ntol {tol}: kept share {share:.3f}, traced peak {peak / 2**20:.0f} MiB, estimate {est / 2**20:.0f} MiB")
     assert out[0].shape == (n, len(lums))
     assert 0.4 * est <= peak <= est
+
+
+@pytest.mark.parametrize("example", ["office", "cornell_box"])
+def test_stage_estimates_cover_the_examples(monkeypatch, example):
+    """On scenes the model was not measured on -- the office (five photometric luminaires, whose
+    calls fill their chunks with the opening's quadrature, not shadow rays) and the Cornell box
+    (one luminaire: the flux check's one batch of 2^19 emission rays) -- every traced stage peak,
+    the companions' included, is at most its estimate."""
+    monkeypatch.setenv("LUXSIM_PROCESSES", "1")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from memory_model import guard_estimates, merged, traced_solve
+    from luxsim.pipeline import load_scene
+    from luxsim.memory_guard import solve_peak_bytes
+
+    stage = str(example_path(example))
+    log, res, _, whole = traced_solve(stage, "draft", mesh_error=True)
+    estimates = guard_estimates(stage, with_openings(load_scene(stage)), get_quality("draft"), res, True)
+    for (mesh, name), m in merged(log).items():
+        assert m["peak"] <= estimates[mesh].bytes_by_stage[name], (example, mesh, name, m["peak"])
+    assert whole <= solve_peak_bytes(estimates)
