@@ -351,7 +351,7 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
         ff_kept = int(wide * FF_KEPT_BYTES_PER_RAY * ff_rays)
         ff_peak = estimate_form_factor_memory(N, q.rays_per_patch)
         solve_peak = int(wide * SOLVE_PEAK_BYTES_PER_RAY * ff_rays)
-    kept = {"mesh": PATCH_BYTES * N,
+    kept = {"mesh": PATCH_BYTES * (n_uniform if q.adaptive_levels else N),  # subdivision adds the rest
             "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front,
             "patch_direct": (DIRECT_KEPT_PATCH_BYTES if culled else 16) * N * J + (24 * pts if culled else 0),
             "form_factors": ff_kept,
