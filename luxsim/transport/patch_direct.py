@@ -132,22 +132,26 @@ def _patch_means(pts: np.ndarray, nrm: np.ndarray, k: int, luminaires, caster, r
     return E, bound, _concatenate_reports(reports)
 
 
-def _concatenate_reports(reports: list):
-    """One culling report of consecutive blocks of receivers (None without culling)."""
+def _combined_report(parts: list, skipped_bound_lux: np.ndarray, roulette_variance_lux2: np.ndarray | None):
+    """One culling report of ``parts`` (in receiver order) with the given per-row skipped bounds
+    and roulette variances: counts per point concatenated, totals summed, the worst ratio kept."""
     from .light_culling import CullReport
-    parts = [r for r in reports if r is not None]
-    if not parts:
-        return None
-    if len(parts) == 1:
-        return parts[0]
-    rv = parts[0].roulette_variance_lux2
-    return CullReport(parts[0].tolerance, np.concatenate([r.skipped_bound_lux for r in parts]),
-                      np.concatenate([r.n_culled for r in parts]), np.concatenate([r.n_culled_positive for r in parts]),
+    return CullReport(parts[0].tolerance, skipped_bound_lux, np.concatenate([r.n_culled for r in parts]),
+                      np.concatenate([r.n_culled_positive for r in parts]),
                       max(r.achieved_relative for r in parts), sum(r.pairs_evaluated for r in parts),
                       sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts),
                       parts[0].roulette_share, sum(r.roulette_pairs for r in parts),
-                      sum(r.roulette_evaluated for r in parts),
-                      None if rv is None else np.concatenate([r.roulette_variance_lux2 for r in parts]))
+                      sum(r.roulette_evaluated for r in parts), roulette_variance_lux2)
+
+
+def _concatenate_reports(reports: list):
+    """One culling report of consecutive blocks of receivers (None without culling)."""
+    parts = [r for r in reports if r is not None]
+    if len(parts) <= 1:
+        return parts[0] if parts else None
+    rv = parts[0].roulette_variance_lux2
+    return _combined_report(parts, np.concatenate([r.skipped_bound_lux for r in parts]),
+                            None if rv is None else np.concatenate([r.roulette_variance_lux2 for r in parts]))
 
 
 #: Points per cluster of input triangles (at least; more when the preset asks for more): a
@@ -179,7 +183,6 @@ def _merge_reports(plain, clusters, plain_rows: np.ndarray, cl: np.ndarray, n_pa
     """One per-patch culling report from the plain patches' and the clusters' (``cl``) reports,
     both already patch means of their points' skipped bounds (the mean of the points' bounds
     bounds the error of their mean); counts per point."""
-    from .light_culling import CullReport
     if plain is None and clusters is None:
         return None
     J = (plain if plain is not None else clusters).skipped_bound_lux.shape[1]
@@ -195,10 +198,4 @@ def _merge_reports(plain, clusters, plain_rows: np.ndarray, cl: np.ndarray, n_pa
         sk[cl] = clusters.skipped_bound_lux
         if rv is not None and clusters.roulette_variance_lux2 is not None:
             rv[cl] = clusters.roulette_variance_lux2
-    parts = [r for r in (plain, clusters) if r is not None]
-    return CullReport(parts[0].tolerance, sk, np.concatenate([r.n_culled for r in parts]),
-                      np.concatenate([r.n_culled_positive for r in parts]),
-                      max(r.achieved_relative for r in parts), sum(r.pairs_evaluated for r in parts),
-                      sum(r.pairs_total for r in parts), sum(r.receivers_second_pass for r in parts),
-                      parts[0].roulette_share, sum(r.roulette_pairs for r in parts),
-                      sum(r.roulette_evaluated for r in parts), rv)
+    return _combined_report([r for r in (plain, clusters) if r is not None], sk, rv)
