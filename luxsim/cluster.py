@@ -230,7 +230,14 @@ def cluster_labels(corners_m: np.ndarray, group: np.ndarray, edge_m: float, max_
         wide = spread > allowed(lab, n)
         if not wide.any():
             break
-        d = nrm - mean[lab]
+        # deviations from the normals' area centroid (not from the unit mean normal): their
+        # area-weighted projections on any axis sum to 0, so both sides of the split are never
+        # empty.  About the unit mean, a closed slab (normals cancelling, mean ~ 0 scaled up to
+        # length 1 along, say, +z) put every member on one side and nothing was ever split.
+        a_lab = np.bincount(lab, weights=area, minlength=n)
+        centroid = np.stack([np.bincount(lab, weights=area * nrm[:, k], minlength=n) for k in range(3)], 1)
+        centroid /= np.maximum(a_lab, 1e-300)[:, None]
+        d = nrm - centroid[lab]
         cov = np.zeros((n, 3, 3))
         np.add.at(cov, lab, area[:, None, None] * d[:, :, None] * d[:, None, :])
         axis = np.linalg.eigh(cov)[1][:, :, -1]                          # main axis of each spread

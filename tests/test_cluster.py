@@ -147,6 +147,27 @@ def test_rounded_20k_triangle_desk_costs_at_most_twice_a_box_desk(preset):
     assert p_round.areas_m2.sum() == pytest.approx(mesh_scene(rounded, edge, 0.0).areas_m2.sum(), rel=1e-12)
 
 
+def test_coarser_patches_never_cost_the_desk_more_patches():
+    """The mesh-error companions mesh at 2h and 4h (draft: 1 m and 2 m), where one cluster
+    would hold the whole desk and must split into faces.  A closed slab's normals cancel (their
+    mean is about 0), which once gave the split no second side: every triangle then became a
+    patch of its own (5 429 patches at 1 m, 20 000 at 2 m, against 75 at 0.5 m).  A coarser
+    patch size must never cost more patches, and the desk stays within 2x a box desk at the
+    finest (draft's) edge."""
+    rounded, box = _desk_scene(_rounded_desk()), _desk_scene(_box_desk())
+    empty = _desk_scene(Surfaces(np.zeros((0, 3)), np.zeros((0, 3), int), np.zeros(0, int), np.zeros(0, int), ["/None"]))
+    counts = []
+    for edge in (0.5, 1.0, 2.0, 4.0):
+        n_room = mesh_scene(empty, edge).n
+        p_round = mesh_scene(rounded, edge, 25.0)
+        counts.append((p_round.n - n_room, mesh_scene(box, edge, 25.0).n - n_room))
+        assert p_round.areas_m2.sum() == pytest.approx(mesh_scene(rounded, edge, 0.0).areas_m2.sum(), rel=1e-12)
+        print(f"\nedge {edge} m: rounded desk {counts[-1][0]} patches, box desk {counts[-1][1]}")
+    rounded_counts = [c[0] for c in counts]
+    assert rounded_counts == sorted(rounded_counts, reverse=True)  # coarser: never more patches
+    assert rounded_counts[0] <= 2 * counts[0][1]
+
+
 def test_rounded_desk_solve_closes_the_energy_balance():
     sc = scene(merge_surfaces(box_surfaces((6.0, 6.0, 2.8)), _rounded_desk()), [rect_emitter((3.0, 3.0, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.75], [3.2, 3.0, 0.8]], [[0, 0, 1]] * 2)])
