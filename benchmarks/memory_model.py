@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import luxsim  # noqa: E402
 import luxsim.pipeline as pipeline  # noqa: E402
+import luxsim.memory_guard as memory_guard  # noqa: E402
 import luxsim.prepared as prepared  # noqa: E402
 import numpy as np  # noqa: E402
 from luxsim.grids import grids_to_solve  # noqa: E402
@@ -88,12 +89,14 @@ def traced_solve(stage: str, quality: str, mesh_error: bool) -> tuple[list[dict]
             return prep
         return run
 
+    saved_cluster = memory_guard.cluster_parts  # finding the clusters (the guard's count, cached for the mesher)
     saved = {name: getattr(pipeline, name) for name in list(TRACED) + ["prepare"]}
     saved_eval = prepared.PreparedScene.evaluate
     try:
         for name, label in TRACED.items():
             setattr(pipeline, name, traced(saved[name], label))
         pipeline.prepare = counting_prepare(saved["prepare"])
+        memory_guard.cluster_parts = traced(saved_cluster, "clustering")
         prepared.PreparedScene.evaluate = traced(saved_eval, "solve")
         tracemalloc.start()
         t = time.perf_counter()
@@ -106,6 +109,7 @@ def traced_solve(stage: str, quality: str, mesh_error: bool) -> tuple[list[dict]
         for name, f in saved.items():
             setattr(pipeline, name, f)
         prepared.PreparedScene.evaluate = saved_eval
+        memory_guard.cluster_parts = saved_cluster
     return log, res, wall, whole
 
 
@@ -144,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", default="1,2,4", help="bays per side, comma-separated")
     ap.add_argument("--quality", default="draft,standard", help="presets, comma-separated")
     ap.add_argument("--mesh-error", action="store_true", help="also the mesh-error companions (as luxsim solve)")
+    ap.add_argument("--desk", default="box", choices=("box", "rounded"),
+                    help="box desks or 20 164-triangle rounded ones (clustered into patches)")
     ap.add_argument("--json", help="write the rows here")
     args = ap.parse_args(argv)
     try:
@@ -161,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in ns:
-            stage = str(build_openplan(n, Path(tmp) / f"openplan_{n}.usda"))
+            stage = str(build_openplan(n, Path(tmp) / f"openplan_{n}.usda", desk=args.desk))
             for name in presets:
                 log, res, wall, whole = traced_solve(stage, name, args.mesh_error)
                 scene = with_openings(pipeline.load_scene(stage))
@@ -186,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                                    "traced_kept": m["kept"], "estimate_kept": ek, "s": round(m["s"], 2)})
                 print(f"  whole solve: traced peak {whole / _MIB:.1f} MiB, estimate {total / _MIB:.1f} MiB "
                       f"({total / max(whole, 1):.2f} x)")
-                rows.append({"n": n, "quality": name, "patches": res.patches["count"], "luminaires": len(scene.luminaires),
+                rows.append({"n": n, "desk": args.desk, "quality": name, "patches": res.patches["count"], "luminaires": len(scene.luminaires),
                              "sensors": sensors, "mesh_error": bool(args.mesh_error), "wall_s": round(wall, 1),
                              "traced_peak": whole, "estimate": total, "stages": stages})
     if args.json:

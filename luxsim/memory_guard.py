@@ -25,9 +25,15 @@ not traced; it is counted per triangle:
 =============  =================================================================================
 stage          peak (kept)
 =============  =================================================================================
+clustering     with clustering (docs/clustering.md), before meshing:
+               ``CLUSTER_PEAK_BYTES_PER_TRIANGLE`` per scene triangle +
+               ``CLUSTER_PEAK_BYTES_PER_PIECE`` per cluster member (``CLUSTER_CACHE_BYTES_PER_PIECE``
+               kept for the mesher)
 mesh           ``MESH_PEAK_BYTES`` per patch (``PATCH_BYTES`` kept: corners, normals, centroids,
-               areas, indices)
-visibility     ``EMBREE_BYTES_PER_TRIANGLE`` per front patch (BVH + float32 copy; kept)
+               areas, indices) + ``ELEMENT_PEAK_BYTES`` per cluster member (``ELEMENT_KEPT_BYTES``
+               kept)
+visibility     ``EMBREE_BYTES_PER_TRIANGLE`` per front patch and cluster member (BVH + float32
+               copy; kept)
 adaptive       the probes: direct light at 4 points per uniform patch (as ``patch_direct``)
 patch_direct   ``DIRECT_PAIR_BYTES`` per (receiving point, luminaire) pair (the dense arrays of
                values, errors, bounds and the culling's selection) plus, per worker thread or
@@ -81,7 +87,7 @@ from .transport.formfactors import (FF_KEPT_BYTES_PER_RAY, estimate_form_factor_
 
 __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "companion_estimates", "solve_peak_bytes",
            "direct_stage_bytes",
-           "available_memory_bytes", "count_patches",
+           "available_memory_bytes", "count_patches", "count_cluster_elements",
            "DEFAULT_SHARE", "parse_memory"]
 
 #: Share of the available memory a solve may plan to use when no limit is given.
@@ -93,6 +99,19 @@ _MIB = 1 << 20
 #: Mesh: kept per patch (measured 190 B), and the mesher's peak per patch (measured <= 600 B).
 PATCH_BYTES = 400
 MESH_PEAK_BYTES = 800
+#: Clustering finely tessellated surfaces (docs/clustering.md), measured with ``tracemalloc`` on
+#: the open-plan office with 20 164-triangle rounded desks (n = 1, 2; patch edges 0.25-2 m):
+#: finding the clusters (before meshing: the guard's count) peaks at 716 B per scene triangle +
+#: 438 B per member triangle (fitted; 22-138 MiB), rounded up, and keeps the members for the
+#: mesher (measured 85-86 B each).  The mesh then holds each member (corners, normal, area, its
+#: patch: measured <= 119 B kept, <= 343 B at the mesher's peak); adaptive subdivision's mesh
+#: its own copy (measured 241-253 B per member).
+CLUSTER_PEAK_BYTES_PER_TRIANGLE = 800
+CLUSTER_PEAK_BYTES_PER_PIECE = 500
+CLUSTER_CACHE_BYTES_PER_PIECE = 96
+ELEMENT_PEAK_BYTES = 400
+ELEMENT_KEPT_BYTES = 128
+ADAPTIVE_ELEMENT_KEPT_BYTES = 320
 EMBREE_BYTES_PER_TRIANGLE = 160
 #: Direct light per (receiving point, luminaire) pair, bytes: the dense arrays of
 #: :func:`luxsim.transport.light_culling.culled_direct` (value, error, bound, skipped bound: 32 B;
@@ -208,6 +227,27 @@ def solve_peak_bytes(estimates: list[MemoryEstimate]) -> int:
     return int(min(peak, 2 ** 62))
 
 
+def _meshed_triangles(scene: Scene) -> tuple[np.ndarray, np.ndarray, float]:
+    """The scene's triangle corners, the non-degenerate ones the mesher keeps (indices) and its
+    welding distance (metres)."""
+    s = scene.surfaces
+    corners = s.corners()
+    area = triangle_areas(corners)
+    extent = float(np.linalg.norm(np.ptp(s.vertices_m, axis=0)))
+    idx = np.flatnonzero(np.isfinite(area) & (area > 1e-14 * max(extent, 1e-9) ** 2))
+    return corners, idx, 1e-9 * max(extent, 1e-9)
+
+
+def count_cluster_elements(scene: Scene, edge_m: float, cluster_max_angle_deg: float) -> int:
+    """Member triangles of the clusters :func:`luxsim.mesh.mesh_scene` makes at patch edge
+    ``edge_m`` (the triangles the caster then holds instead of those clusters; 0 without
+    clustering), found as the mesher finds them (and cached for it: docs/clustering.md)."""
+    if cluster_max_angle_deg <= 0 or scene.surfaces.n_triangles == 0:
+        return 0
+    corners, idx, eps = _meshed_triangles(scene)
+    return int(len(cluster_parts(scene, corners, idx, edge_m, cluster_max_angle_deg, eps)[1]))
+
+
 def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.0) -> int:
     """Exact number of patches :func:`luxsim.mesh.mesh_scene` makes at patch edge ``edge_m``
     (front patches plus two-sided twins), without building them (the clusters of small
@@ -215,14 +255,10 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
     s = scene.surfaces
     if s.n_triangles == 0:
         return 0
-    corners = s.corners()
-    area = triangle_areas(corners)
-    extent = float(np.linalg.norm(np.ptp(s.vertices_m, axis=0)))
-    idx = np.flatnonzero(np.isfinite(area) & (area > 1e-14 * max(extent, 1e-9) ** 2))
+    corners, idx, eps = _meshed_triangles(scene)
     n_cl = 0.0
     if cluster_max_angle_deg > 0:
-        _, m_src, m_lab, _, l_src = cluster_parts(scene, corners, idx, edge_m, cluster_max_angle_deg,
-                                              1e-9 * max(extent, 1e-9))
+        _, m_src, m_lab, _, l_src = cluster_parts(scene, corners, idx, edge_m, cluster_max_angle_deg, eps)
         if len(m_lab):
             first = np.searchsorted(m_lab, np.arange(int(m_lab.max()) + 1))
             n_cl = float(np.sum(1 + s.two_sided[m_src[first]])) + float(np.sum(1 + s.two_sided[l_src]))
@@ -317,10 +353,14 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     -------
     MemoryEstimate
     """
+    cluster_deg = cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver)
     if n_uniform is None:
-        n_uniform = count_patches(scene, edge_m, cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method,
-                                                                   q.solver))
-    n_front = n_uniform
+        n_uniform = count_patches(scene, edge_m, cluster_deg)
+    elements = count_cluster_elements(scene, edge_m, cluster_deg)  # the clusters' member triangles
+    # finding the clusters: every triangle's smooth region, then the candidates' pieces
+    clustering = (CLUSTER_PEAK_BYTES_PER_TRIANGLE * scene.surfaces.n_triangles
+                  + CLUSTER_PEAK_BYTES_PER_PIECE * elements + _MIB) if cluster_deg > 0 else 0  # + fixed arrays
+    n_front = n_uniform + elements  # the caster holds the clusters' members (an upper count)
     if n_patches is not None:
         N = int(n_patches)
     else:
@@ -349,19 +389,22 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     else:
         wide = form_factor_index_factor(ff_rays)  # scipy's int64 indices past 2^31 entries
         ff_kept = int(wide * FF_KEPT_BYTES_PER_RAY * ff_rays)
-        ff_peak = estimate_form_factor_memory(N, q.rays_per_patch)
+        ff_peak = estimate_form_factor_memory(N, q.rays_per_patch, clustered=elements > 0)
         solve_peak = int(wide * SOLVE_PEAK_BYTES_PER_RAY * ff_rays)
-    kept = {"mesh": PATCH_BYTES * (n_uniform if q.adaptive_levels else N),  # subdivision adds the rest
+    kept = {"mesh": PATCH_BYTES * (n_uniform if q.adaptive_levels else N)  # subdivision adds the rest
+            + ELEMENT_KEPT_BYTES * elements,
             "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front,
             "patch_direct": (DIRECT_KEPT_PATCH_BYTES if culled else 16) * N * J + (24 * pts if culled else 0),
             "form_factors": ff_kept,
             "gather": 8 * S * gather_rays}
-    peak = {"mesh": MESH_PEAK_BYTES * n_uniform + _MIB,  # + the mesher's fixed arrays (small scenes)
+    peak = {"mesh": MESH_PEAK_BYTES * n_uniform + ELEMENT_PEAK_BYTES * elements
+            + _MIB,  # + the mesher's fixed arrays (small scenes)
             "visibility": EMBREE_BYTES_PER_TRIANGLE * n_front * (2 if q.adaptive_levels else 1)}
     if q.adaptive_levels:
         probes = 4 * n_uniform  # in calls of at most PAIR_BLOCK pairs (the pipeline's probe)
         peak["adaptive"] = direct_peak(min(probes, max(1, PAIR_BLOCK // J)), patch_rays, share_p) + PATCH_BYTES * N
-        kept["adaptive"] = PATCH_BYTES * (N - n_uniform)  # the subdivided mesh replaces the uniform one
+        # the subdivided mesh replaces the uniform one, with its own copy of the clusters' members
+        kept["adaptive"] = PATCH_BYTES * (N - n_uniform) + ADAPTIVE_ELEMENT_KEPT_BYTES * elements
     # blocks of whole patches of at most PAIR_BLOCK pairs (luxsim.transport.patch_direct); with more
     # than one, the patch means (and the skipped bounds' concatenation) are alive beside a block
     k = max(1, q.direct_points_per_patch)
@@ -384,6 +427,9 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
         peak["results"] = RESULTS_BYTES + RESULTS_BYTES_PER_SENSOR * S
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
             "sensor_direct": 0.0 if companion else float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
+    if clustering:  # found before meshing (the guard's count), cached for the mesher: a stage first
+        peak = {"clustering": clustering, **peak}
+        kept = {"clustering": CLUSTER_CACHE_BYTES_PER_PIECE * elements, **kept}
     pending = n_patches is None and float(adaptive_share) == 0.0 and q.adaptive_levels > 0
     clip = {k: int(min(v, 2 ** 62)) for k, v in peak.items()}
     return MemoryEstimate(N, n_uniform, rays, clip, pending, {k: int(min(v, 2 ** 62)) for k, v in kept.items()})

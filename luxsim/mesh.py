@@ -243,15 +243,19 @@ def cluster_parts(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: fl
     s = scene.surfaces
     key = (id(s.vertices_m), id(s.triangles), hash(np.asarray(idx).tobytes()), float(edge_m), float(max_angle_deg),
            float(eps_m))
-    if _CLUSTER_CACHE and _CLUSTER_CACHE[0][0] == key:  # the memory guard's count, then the mesh
-        return _CLUSTER_CACHE[0][2]
+    for k, _, out in _CLUSTER_CACHE:  # the memory guard's counts (h, 2h, 4h), then the meshes
+        if k == key:
+            return out
     out = _cluster_parts(scene, corners, idx, edge_m, max_angle_deg, eps_m)
-    _CLUSTER_CACHE[:] = [(key, (s.vertices_m, s.triangles), out)]  # keeps the ids alive
+    _CLUSTER_CACHE[:] = [(key, (s.vertices_m, s.triangles), out)] + _CLUSTER_CACHE[:_CLUSTER_CACHE_SIZE - 1]
     return out
 
 
-#: One entry: (key, the arrays the key's ids name, the result) of the last :func:`cluster_parts`.
+#: Entries (key, the arrays the key's ids name -- kept alive --, the result) of the last
+#: :func:`cluster_parts` calls, newest first: one per patch edge a solve meshes (the fine mesh
+#: and its two mesh-error companions).
 _CLUSTER_CACHE: list = []
+_CLUSTER_CACHE_SIZE = 3
 
 
 def _cluster_parts(scene: Scene, corners: np.ndarray, idx: np.ndarray, edge_m: float, max_angle_deg: float,

@@ -253,21 +253,52 @@ def test_direct_light_estimate_covers_its_traced_peak(monkeypatch, tol):
     assert 0.4 * est <= peak <= est
 
 
-@pytest.mark.parametrize("example", ["office", "cornell_box"])
-def test_stage_estimates_cover_the_examples(monkeypatch, example):
+@pytest.mark.parametrize("example", ["office", "cornell_box", "rounded_desk_bay"])
+def test_stage_estimates_cover_the_examples(tmp_path, monkeypatch, example):
     """On scenes the model was not measured on -- the office (five photometric luminaires, whose
-    calls fill their chunks with the opening's quadrature, not shadow rays) and the Cornell box
-    (one luminaire: the flux check's one batch of 2^19 emission rays) -- every traced stage peak,
-    the companions' included, is at most its estimate."""
+    calls fill their chunks with the opening's quadrature, not shadow rays), the Cornell box
+    (one luminaire: the flux check's one batch of 2^19 emission rays) and one open-plan bay with
+    a 20 164-triangle rounded desk (clustered: finding the clusters, their members in the mesh
+    and the caster, rays drawn on the members) -- every traced stage peak, the companions'
+    included, is at most its estimate."""
     monkeypatch.setenv("LUXSIM_PROCESSES", "1")
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     from memory_model import guard_estimates, merged, traced_solve
+    from openplan import build_openplan
     from luxsim.pipeline import load_scene
     from luxsim.memory_guard import solve_peak_bytes
 
-    stage = str(example_path(example))
+    stage = (str(build_openplan(1, tmp_path / "bay.usda", desk="rounded")) if example == "rounded_desk_bay"
+             else str(example_path(example)))
     log, res, _, whole = traced_solve(stage, "draft", mesh_error=True)
     estimates = guard_estimates(stage, with_openings(load_scene(stage)), get_quality("draft"), res, True)
     for (mesh, name), m in merged(log).items():
         assert m["peak"] <= estimates[mesh].bytes_by_stage[name], (example, mesh, name, m["peak"])
     assert whole <= solve_peak_bytes(estimates)
+
+
+def test_clustered_form_factor_rays_cost_their_measured_workspace():
+    """Rays of clustered patches start on a member drawn by area and are rotated to its normal
+    (luxsim.mesh.patch_points): one chunk of 128 rays per patch on a room with a rounded desk
+    (clustered) peaks above the same room with a box desk by 96-192 B per ray, the bound
+    ``FF_CLUSTER_WORKSPACE_BYTES_PER_RAY`` = 192 B the guard adds for clustered meshes."""
+    import tracemalloc
+    from luxsim.raycast import RayCaster
+    from luxsim.transport.formfactors import FF_CLUSTER_WORKSPACE_BYTES_PER_RAY, monte_carlo_raw
+    from test_cluster import _box_desk, _desk_scene, _rounded_desk
+
+    per_ray = []
+    for desk in (_rounded_desk(), _box_desk()):
+        patches = mesh_scene(_desk_scene(desk), 0.25, 25.0)
+        caster = RayCaster(patches.ray_triangles(), threads=1)
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        monte_carlo_raw(patches, caster, 128, np.random.default_rng(1))
+        peak = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+        per_ray.append((peak, patches.n * 128, patches.clustered))
+    (p_c, r_c, clustered), (p_b, r_b, plain) = per_ray
+    assert clustered and not plain and r_c <= 1 << 20 and r_b <= 1 << 20  # one chunk each
+    extra = p_c / r_c - p_b / r_b
+    print(f"\nclustered {p_c / r_c:.0f} B/ray, box desk {p_b / r_b:.0f} B/ray: {extra:.0f} B/ray more")
+    assert 0.5 * FF_CLUSTER_WORKSPACE_BYTES_PER_RAY <= extra <= FF_CLUSTER_WORKSPACE_BYTES_PER_RAY

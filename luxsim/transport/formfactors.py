@@ -213,6 +213,12 @@ FF_PEAK_BYTES_PER_RAY = 72
 #: a fixed part (the near field's arrays on small scenes), bytes.
 FF_WORKSPACE_BYTES_PER_RAY = 128
 FF_FIXED_BYTES = 16 << 20
+#: With clusters (docs/clustering.md) every ray starts on a member triangle drawn by area, with
+#: that member's normal, and its direction is rotated to it (:func:`luxsim.mesh.patch_points`,
+#: :func:`luxsim.cluster.rotate_directions`): a chunk's workspace grows by 149-152 B per ray
+#: (measured, rounded desks at 0.25 and 0.5 m, one half of the rays at a time), for the rays of
+#: both halves' chunks at once.
+FF_CLUSTER_WORKSPACE_BYTES_PER_RAY = 192
 
 
 def form_factor_index_factor(n_entries: float) -> float:
@@ -221,7 +227,7 @@ def form_factor_index_factor(n_entries: float) -> float:
     return 1.5 if n_entries >= 2 ** 31 else 1.0
 
 
-def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
+def estimate_form_factor_memory(n_patches: int, samples_per_patch: int, clustered: bool = False) -> int:
     """Peak memory of estimating and correcting an N x N sparse form-factor matrix, bytes.
 
     ``FF_PEAK_BYTES_PER_RAY`` per sample, the samples capped at N^2 (each sample hits at most
@@ -234,6 +240,9 @@ def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
         N, patches (front and back twins).
     samples_per_patch : int
         Rays (Monte Carlo), hemicube pixels 3 R^2, or N for the all-pairs analytic method.
+    clustered : bool
+        Some patches are clusters: ``FF_CLUSTER_WORKSPACE_BYTES_PER_RAY`` more per ray of the
+        two halves' chunks (at most 2 x 2^20 rays).
 
     Returns
     -------
@@ -244,6 +253,8 @@ def estimate_form_factor_memory(n_patches: int, samples_per_patch: int) -> int:
     s = int(samples_per_patch)
     samples = min(N * s, N * N)
     workspace = FF_WORKSPACE_BYTES_PER_RAY * min(N * s, _RAY_CHUNK) + FF_FIXED_BYTES
+    if clustered:
+        workspace += FF_CLUSTER_WORKSPACE_BYTES_PER_RAY * min(N * s, 2 * _RAY_CHUNK)
     return int(form_factor_index_factor(samples) * FF_PEAK_BYTES_PER_RAY * samples + workspace + 64 * N)
 
 
