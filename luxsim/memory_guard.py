@@ -427,8 +427,10 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
         peak["results"] = RESULTS_BYTES + RESULTS_BYTES_PER_SENSOR * S
     rays = {"direct": float(pts) * J * q.emitter_subdivision ** 2, "form_factors": ff_rays,
             "sensor_direct": 0.0 if companion else float(S) * J * q.sensor_shadow_rays, "gather": float(S) * gather_rays}
-    if clustering:  # found before meshing (the guard's count), cached for the mesher: a stage first
-        peak = {"clustering": clustering, **peak}
+    if clustering:  # found before meshing (the guard's count), cached for the mesher: a stage first.
+        # A companion's clusters are found in the fine mesh's first check (check_memory), before
+        # anything large is allocated: at its own preparation only its cached members count
+        peak = {"clustering": _MIB if companion else clustering, **peak}  # (its cache lookup)
         kept = {"clustering": CLUSTER_CACHE_BYTES_PER_PIECE * elements, **kept}
     pending = n_patches is None and float(adaptive_share) == 0.0 and q.adaptive_levels > 0
     clip = {k: int(min(v, 2 ** 62)) for k, v in peak.items()}
