@@ -168,6 +168,21 @@ def test_coarser_patches_never_cost_the_desk_more_patches():
     assert rounded_counts[0] <= 2 * counts[0][1]
 
 
+def test_a_closed_sphere_smaller_than_a_patch_stays_a_few_patches():
+    """A 20 480-triangle sphere of 0.3 m radius (its normals cancel everywhere) in the 6 m room:
+    at patch edges of 0.5-2 m a few dozen patches, never more at a coarser edge (the split about
+    the unit mean made it 20 480 patches, one per triangle, from 1 m up)."""
+    from test_photometric_light import icosphere
+    tri = icosphere(0.3, 5, inward=False) + np.array([3.0, 3.0, 1.0])
+    sphere = Surfaces(tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3), np.zeros(len(tri), int),
+                      np.zeros(len(tri), int), ["/Sphere"])
+    empty = Surfaces(np.zeros((0, 3)), np.zeros((0, 3), int), np.zeros(0, int), np.zeros(0, int), ["/None"])
+    counts = [mesh_scene(_desk_scene(sphere), h, 25.0).n - mesh_scene(_desk_scene(empty), h).n for h in (0.5, 1.0, 2.0)]
+    print(f"\nsphere of {len(tri)} triangles: {counts} patches at 0.5, 1, 2 m")
+    assert len(tri) == 20480
+    assert counts == sorted(counts, reverse=True) and counts[0] <= 64
+
+
 def test_rounded_desk_solve_closes_the_energy_balance():
     sc = scene(merge_surfaces(box_surfaces((6.0, 6.0, 2.8)), _rounded_desk()), [rect_emitter((3.0, 3.0, 2.79), (0.6, 0.6), flux_lm=3000.0)],
                [grid([[1.0, 1.0, 0.75], [3.2, 3.0, 0.8]], [[0, 0, 1]] * 2)])
