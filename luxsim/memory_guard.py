@@ -252,13 +252,20 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
     """Exact number of patches :func:`luxsim.mesh.mesh_scene` makes at patch edge ``edge_m``
     (front patches plus two-sided twins), without building them (the clusters of small
     triangles, docs/clustering.md, are found as the mesher finds them)."""
+    return _count_mesh(scene, edge_m, cluster_max_angle_deg)[0]
+
+
+def _count_mesh(scene: Scene, edge_m: float, cluster_max_angle_deg: float) -> tuple[int, int]:
+    """:func:`count_patches` and :func:`count_cluster_elements` from one pass over the triangles."""
     s = scene.surfaces
     if s.n_triangles == 0:
-        return 0
+        return 0, 0
     corners, idx, eps = _meshed_triangles(scene)
     n_cl = 0.0
+    elements = 0
     if cluster_max_angle_deg > 0:
         _, m_src, m_lab, _, l_src = cluster_parts(scene, corners, idx, edge_m, cluster_max_angle_deg, eps)
+        elements = int(len(m_src))
         if len(m_lab):
             first = np.searchsorted(m_lab, np.arange(int(m_lab.max()) + 1))
             n_cl = float(np.sum(1 + s.two_sided[m_src[first]])) + float(np.sum(1 + s.two_sided[l_src]))
@@ -276,7 +283,7 @@ def count_patches(scene: Scene, edge_m: float, cluster_max_angle_deg: float = 0.
         nv = np.maximum(1.0, np.ceil(np.linalg.norm(quads[:, 3] - quads[:, 0], axis=1) / edge_m - 1e-9))
         two_q = s.two_sided[idx[q_parent]]
         n += float(np.sum(2.0 * nu * nv * (1 + two_q)))
-    return int(min(n + n_cl, 2 ** 62))
+    return int(min(n + n_cl, 2 ** 62)), elements
 
 
 def direct_stage_bytes(receivers: int, luminaires: int, shadow_rays: int, culled: bool, kept_share: float = 1.0,
@@ -354,9 +361,10 @@ def estimate_memory(scene: Scene, q: Quality, edge_m: float, n_sensors: int, ban
     MemoryEstimate
     """
     cluster_deg = cluster_angle_for(q.cluster_max_angle_deg, q.form_factor_method, q.solver)
-    if n_uniform is None:
-        n_uniform = count_patches(scene, edge_m, cluster_deg)
-    elements = count_cluster_elements(scene, edge_m, cluster_deg)  # the clusters' member triangles
+    if n_uniform is None:  # and the clusters' member triangles
+        n_uniform, elements = _count_mesh(scene, edge_m, cluster_deg)
+    else:
+        elements = count_cluster_elements(scene, edge_m, cluster_deg)
     # finding the clusters: every triangle's smooth region, then the candidates' pieces
     clustering = (CLUSTER_PEAK_BYTES_PER_TRIANGLE * scene.surfaces.n_triangles
                   + CLUSTER_PEAK_BYTES_PER_PIECE * elements + _MIB) if cluster_deg > 0 else 0  # + fixed arrays

@@ -302,3 +302,23 @@ def test_clustered_form_factor_rays_cost_their_measured_workspace():
     extra = p_c / r_c - p_b / r_b
     print(f"\nclustered {p_c / r_c:.0f} B/ray, box desk {p_b / r_b:.0f} B/ray: {extra:.0f} B/ray more")
     assert 0.5 * FF_CLUSTER_WORKSPACE_BYTES_PER_RAY <= extra <= FF_CLUSTER_WORKSPACE_BYTES_PER_RAY
+
+
+@pytest.mark.parametrize("edge", [0.25, 0.5, 1.0])
+def test_cluster_members_are_counted_exactly_before_meshing(edge):
+    """The guard's counts before meshing are the mesher's: the patches and the clusters' member
+    triangles of a room with a rounded desk, and so the estimate before meshing (counted) equals
+    the one after (given the mesh's count)."""
+    from luxsim.memory_guard import count_cluster_elements
+    from test_cluster import _desk_scene, _rounded_desk
+
+    sc = _desk_scene(_rounded_desk())
+    patches = mesh_scene(sc, edge, 25.0)
+    assert patches.clustered
+    assert count_patches(sc, edge, 25.0) == patches.n
+    assert count_cluster_elements(sc, edge, 25.0) == int(patches.is_cluster[patches.element_patch].sum())
+    q = get_quality("draft")
+    before = estimate_memory(sc, q, edge, 1, 1, n_patches=patches.n)
+    after = estimate_memory(sc, q, edge, 1, 1, n_patches=patches.n, n_uniform=patches.n)
+    assert before.bytes_by_stage == after.bytes_by_stage
+    assert before.kept_by_stage == after.kept_by_stage

@@ -391,7 +391,7 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
                          f"unknown method {method!r}; choose one of {', '.join(FORM_FACTOR_METHODS)}")
     N = patches.n
     samples = _samples_per_patch(method, N, rays_per_patch, hemicube_resolution)
-    need = estimate_form_factor_memory(N, samples)
+    need = estimate_form_factor_memory(N, samples, clustered=bool(patches.clustered))
     have = _physical_memory_bytes()
     if need > MEMORY_FRACTION * have:
         raise InputError("form factors",
