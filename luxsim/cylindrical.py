@@ -209,7 +209,7 @@ def cylindrical_indirect(points_m: np.ndarray, up: np.ndarray, facings: np.ndarr
     dirs = sin_weighted_sphere(len(pts), n_rays, upv, rng)            # (P, m, 3)
     P, m = dirs.shape[:2]
     o = np.repeat(pts, m, axis=0)
-    tri, _ = caster.intersect(o, dirs.reshape(-1, 3))
+    tri = caster.hit_triangles(o, dirs.reshape(-1, 3))
     hit = resolve_hits(patches, tri, dirs.reshape(-1, 3)).reshape(P, m)
     B = np.append(radiosity.sum(axis=1), 0.0)[hit]                     # index -1 -> 0
     sin_t = np.sqrt(np.maximum(0.0, 1.0 - (dirs @ upv) ** 2))

@@ -113,7 +113,7 @@ def direct_flux_by_rays(luminaires: list["Luminaire"], patches: "Patches", caste
         if model.flux_lm == 0 or not caster.n_triangles:
             continue
         o, d, w, on = model.emission_rays(per, rng)
-        tri, _ = caster.intersect(o, d, normals=on)
+        tri = caster.hit_triangles(o, d, normals=on)
         x = w * (resolve_hits(patches, tri, d) >= 0)
         reached[j] = float(x.sum())
         err[j] = float(np.sqrt(len(x) * x.var(ddof=1))) if len(x) > 1 else 0.0

@@ -105,7 +105,7 @@ def gather_hits(points_m: np.ndarray, normals: np.ndarray, patches: Patches, cas
         dirs = cosine_hemisphere(nrm[s:e], n, rng, dtype=np.float32).reshape(-1, 3)  # Embree's precision
         # every ray leaves on the front of its sensor: the origin pushed off once per sensor
         origins = np.repeat(pts[s:e] + caster.offset_m * nrm[s:e], n, axis=0)
-        tri, _ = caster.intersect(origins, dirs, unit_directions=True)  # grid normals are unit
+        tri = caster.hit_triangles(origins, dirs, unit_directions=True)  # grid normals are unit
         hits[s:e] = resolve_hits(patches, tri, dirs).reshape(e - s, n)
     return hits
 

@@ -99,18 +99,22 @@ def uniform_sphere(n_samples: int, rng: np.random.Generator) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def points_on_triangles(corners: np.ndarray, n_samples: int, rng: np.random.Generator) -> np.ndarray:
+def points_on_triangles(corners: np.ndarray, n_samples: int, rng: np.random.Generator,
+                        dtype: type = np.float64) -> np.ndarray:
     """Stratified uniform points on each triangle, shape (T, n_samples, 3).
 
     The stratified unit square is folded onto the triangle (square-root parametrisation,
-    Shirley 1990), which keeps the strata of equal area.
+    Shirley 1990), which keeps the strata of equal area.  ``dtype`` float32: the corners, the
+    draws and the points in float32 (for ray origins already in a ray caster's recentred frame,
+    which Embree traces in float32 anyway: :meth:`luxsim.raycast.RayCaster.local_corners`).
     """
-    c = np.asarray(corners, dtype=np.float64)
-    u = stratified_unit_square(len(c), n_samples, rng)
+    c = np.asarray(corners, dtype=dtype)
+    u = stratified_unit_square(len(c), n_samples, rng, dtype=dtype)
     su = np.sqrt(u[..., 0])
-    b0 = 1.0 - su
+    one = dtype(1.0)
+    b0 = one - su
     b1 = u[..., 1] * su
-    b2 = 1.0 - b0 - b1
+    b2 = one - b0 - b1
     return _combine3(b0, c[:, 0], b1, c[:, 1], b2, c[:, 2])
 
 

@@ -523,6 +523,37 @@ def test_shared_near_field_values_give_the_same_matrix():
     assert abs(a.matrix - b.matrix).max() == 0.0 and a.near_field_pairs == b.near_field_pairs
 
 
+def test_near_field_keeps_every_touching_pair_that_faces_on_a_tilted_cube():
+    """The near field skips touching pairs whose normals are the same bits (coplanar: they
+    never face).  On a cube turned off every axis (no normal component is 0, so no shortcut on
+    components can pass) its values must equal the near-field rule over every touching pair,
+    coplanar neighbours 0 (the rule gives them round-off, ~1e-17), and the pairs across the
+    cube's edges > 0."""
+    b = box_surfaces((1.0, 1.0, 1.0))
+    c = b.corners()
+    n = np.round(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])).astype(int)
+    faces = [(0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)]
+    tag = np.array([faces.index(tuple(x // max(abs(x).max(), 1))) for x in n])
+    a1, a2 = math.radians(33.0), math.radians(21.0)
+    rz = np.array([[math.cos(a1), -math.sin(a1), 0], [math.sin(a1), math.cos(a1), 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, math.cos(a2), -math.sin(a2)], [0, math.sin(a2), math.cos(a2)]])
+    ry = np.array([[math.cos(a1), 0, math.sin(a1)], [0, 1, 0], [-math.sin(a1), 0, math.cos(a1)]])
+    turned = Surfaces(b.vertices_m @ (ry @ rx @ rz).T + [1.0e3, -2.0e3, 50.0], b.triangles, b.material_index, tag,
+                      [str(f) for f in faces])
+    p, _ = _mesh(turned, 0.34, closed=True)
+    assert (np.abs(p.normals) > 0.1).all()  # no normal component near 0
+    r, c2, f = near_field_form_factors(p, 1)
+    every = pair_form_factors(p, r, c2)  # the rule on every touching pair, no shortcut
+    same_face = p.prim_index[r] == p.prim_index[c2]
+    print(f"\ntilted cube: {len(r)} touching pairs, {int(same_face.sum())} coplanar, "
+          f"{int((f > 0).sum())} facing")
+    assert same_face.any() and (f[same_face] == 0).all()
+    assert (f[~same_face & (p.prim_index[r] >= 0)] > 0).sum() > 0
+    kept = f > 0
+    np.testing.assert_array_equal(f[kept], every[kept])
+    assert np.abs(every[~kept]).max() < 1e-12  # the pairs set to 0 are 0 to round-off by the rule too
+
+
 def test_rows_the_balancing_leaves_above_one_are_scaled_down_to_one(monkeypatch):
     """Physical by construction: if the reciprocity balancing cannot meet a row's target (an open
     scene, a patch its partners barely see back) and leaves it above 1, that row is scaled to 1 and

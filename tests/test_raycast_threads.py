@@ -21,9 +21,12 @@ def test_threaded_queries_equal_single_thread():
     d = rng.normal(size=(300_000, 3))
     t1, d1 = one.intersect(o, d)
     t4, d4 = four.intersect(o, d)
-    assert (t1 >= 0).mean() > 0.2  # not vacuous: many hits
+    assert (t1 >= 0).mean() > 0.2 and (t1 < 0).mean() > 0.2  # not vacuous: many hits and misses
     np.testing.assert_array_equal(t1, t4)
     np.testing.assert_array_equal(d1, d4)
+    # the triangle-only query (form factors, the gather) hits what the closest-hit query hits
+    np.testing.assert_array_equal(one.hit_triangles(o, d), t1)
+    np.testing.assert_array_equal(four.hit_triangles(o, d), t1)
     tgt = o + 2.0 * d / np.linalg.norm(d, axis=1, keepdims=True)
     b1, b4 = one.occluded(o, tgt), four.occluded(o, tgt)
     assert 0.05 < b1.mean() < 0.95

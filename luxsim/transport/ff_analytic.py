@@ -215,18 +215,29 @@ def pair_form_factors(patches: Patches, i: np.ndarray, j: np.ndarray, n_pts: int
     return out  # count == 3 (a patch and its back twin, coplanar): 0
 
 
-def _facing(patches: Patches, i: np.ndarray, j: np.ndarray, eps_m: float) -> np.ndarray:
+def _facing(patches: Patches, i: np.ndarray, j: np.ndarray, eps_m: float,
+            touching: bool = False) -> np.ndarray:
     """Whether some corner of j is in front of i's plane and some corner of i in front of j's
-    (necessary for F_ij > 0), for paired rows."""
+    (necessary for F_ij > 0), for paired rows.
+
+    ``touching``: every pair shares a vertex (:func:`adjacent_pairs`).  Then a pair whose two
+    normals are the same bits lies in one plane (both planes hold the shared vertex), so it
+    does not face: only the other pairs' corners are gathered and tested.  On a gridded floor
+    that is ~90 % of the touching pairs (n = 16 open plan: 2 111 164 of 2 357 200).
+    """
     C = patches.corners_m
     n = patches.normals
-    out = np.empty(len(i), dtype=bool)
+    out = np.zeros(len(i), dtype=bool)
     for s in range(0, len(i), _FACING_CHUNK):  # chunks of pairs: the gathered corners stay in cache
         ii, jj = i[s:s + _FACING_CHUNK], j[s:s + _FACING_CHUNK]
+        at = np.arange(s, s + len(ii))
+        if touching:  # coplanar neighbours (the same normal) never face each other
+            tilted = np.flatnonzero((n[ii] != n[jj]).any(axis=1))
+            ii, jj, at = ii[tilted], jj[tilted], at[tilted]
         Ci, Cj = C[ii], C[jj]  # gathered once each (k, 3, 3)
         a = (np.einsum("kx,kcx->kc", n[ii], Cj - Ci[:, :1]) > eps_m).any(axis=1)
         b = (np.einsum("kx,kcx->kc", n[jj], Ci - Cj[:, :1]) > eps_m).any(axis=1)
-        out[s:s + _FACING_CHUNK] = a & b
+        out[at] = a & b
     return out
 
 
@@ -288,7 +299,7 @@ def near_field_form_factors(patches: Patches, rings: int = 1, caster: RayCaster 
     r, c = neighbour_pairs(patches, rings)
     eps = _scene_eps(patches)
     f = np.zeros(len(r))
-    face = _facing(patches, r, c, eps) if len(r) else np.zeros(0, bool)
+    face = _facing(patches, r, c, eps, touching=rings <= 1) if len(r) else np.zeros(0, bool)
     f[face] = pair_form_factors(patches, r[face], c[face], n_pts, caster=caster, rng=rng, eps_m=eps)
     return r, c, f
 

@@ -144,22 +144,29 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
             origins, nrm = patch_points(patches, s, e, n, rng)  # on the real surface, its normal there
             origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
             origins += caster.offset_m * nrm
-        else:  # the same draws on the patch's triangle pushed off along its normal
-            lifted = patches.corners_m[s:e] + caster.offset_m * patches.normals[s:e, None, :]
-            origins = points_on_triangles(lifted, n, rng).reshape(-1, 3)
+        else:  # the patch's triangle pushed off along its normal, in the caster's float32 frame
+            # (where Embree traces: float32 round-off there, ~3e-8 of the extent, is far below
+            # the push-off, 1e-6 of it)
+            lifted = caster.local_corners(patches.corners_m[s:e] + caster.offset_m * patches.normals[s:e, None, :])
+            origins = points_on_triangles(lifted, n, rng, dtype=np.float32).reshape(-1, 3)
         # float32 directions (Embree's precision), their strata in a random order per patch:
         # decorrelated from the point strata
         dirs = cosine_hemisphere(patches.normals[s:e], n, rng, shuffle=True, dtype=np.float32).reshape(-1, 3)
         if patches.clustered:  # a cluster's members: cosine about each member's own normal
             dirs = rotate_directions(dirs, np.repeat(patches.normals[s:e], n, axis=0), nrm)
-        tri, _ = caster.intersect(origins, dirs, unit_directions=True)  # patch normals are unit
+        tri = caster.hit_triangles(origins, dirs, unit_directions=True,  # patch normals are unit
+                                   local_origins=not patches.clustered)
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), n)
         ok = (j >= 0) & (j != i + s)
         if patches.clustered:  # a concave cluster sees itself (F_ii > 0); a triangle never does
             ok |= (j == i + s) & patches.is_cluster[j.clip(0)]
-        blk = sp.coo_matrix((np.full(int(ok.sum()), 1.0 / n), (i[ok], j[ok])), shape=(m, N)).tocsr()
-        blk.sum_duplicates()
+        # the rays are in row order already: the row pointers are their counts (no COO sort)
+        indptr = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(np.bincount(i[ok], minlength=m), out=indptr[1:])
+        jj = j[ok]
+        blk = sp.csr_matrix((np.full(len(jj), 1.0 / n), jj, indptr), shape=(m, N))
+        blk.sum_duplicates()  # sorts each row's columns, merging the repeated hits
         blocks.append(blk)
     raw = sp.vstack(blocks, format="csr") if blocks else sp.csr_matrix((N, N))
     return raw, N * n
@@ -306,7 +313,10 @@ def apply_near_field(raw: sp.spmatrix, patches: Patches, rings: int = 1,
     N = patches.n
     r, c, f = values if values is not None else near_field_form_factors(patches, rings, caster=caster, rng=rng)
     pattern = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(N, N))
-    values = sp.csr_matrix((f, (r, c)), shape=(N, N))
+    # only the pairs that face each other carry a value (~1 % of the touching pairs on a
+    # gridded floor): the others are zeros in the pattern, left out of the sum below
+    nz = f != 0
+    values = sp.csr_matrix((f[nz], (r[nz], c[nz])), shape=(N, N))
     raw = sp.csr_matrix(raw)
     sampled_near = raw.multiply(pattern).tocsr()
     far = (raw - sampled_near).tocsr()

@@ -152,7 +152,7 @@ def hemicube_raw(patches: Patches, caster: RayCaster, resolution: int = 64,
                 org = pts.reshape(-1, 3) + caster.offset_m * pn
             else:
                 org = (pts + caster.offset_m * n[s:e, None]).reshape(-1, 3)
-        tri, _ = caster.intersect(org, dirs)
+        tri = caster.hit_triangles(org, dirs)
         j = resolve_hits(patches, tri, dirs)
         i = np.repeat(np.arange(m), P)
         ok = (j >= 0) & (j != i + s)
