@@ -300,6 +300,8 @@ class CullReport:
         The mean of the points' bounds bounds the error of their mean; counts are per point.
         """
         k = max(int(n_points), 1)
+        if k == 1:  # one point per patch: the means are the values themselves
+            return self
         sk = self.skipped_bound_lux.reshape(-1, k, self.skipped_bound_lux.shape[1]).mean(axis=1)
         rv = self.roulette_variance_lux2
         rv = None if rv is None else rv.reshape(-1, k).sum(axis=1) / (k * k)  # variance of the mean of k points
@@ -539,7 +541,13 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
     roulette_var = np.zeros(P) if roulette else None  # per receiver, lx^2
 
     def run(I: np.ndarray, Jj: np.ndarray) -> int:
-        order = np.lexsort((I, Jj))  # by luminaire, receivers ascending within each
+        # by luminaire, receivers ascending within each: the pairs come in receiver order (from
+        # np.nonzero), so a stable sort by luminaire alone gives lexsort's order (radix-sorted as
+        # int16, ~4x faster than lexsort on 10^6-10^7 pairs)
+        if J < (1 << 15) and (len(I) < 2 or bool((np.diff(I) >= 0).all())):
+            order = np.argsort(Jj.astype(np.int16), kind="stable")
+        else:
+            order = np.lexsort((I, Jj))
         I, Jj = I[order], Jj[order]
         cuts = np.searchsorted(Jj, np.arange(J + 1))
         vE, vS, vB = np.zeros(len(I)), np.zeros(len(I)), np.zeros(len(I))

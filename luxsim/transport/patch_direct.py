@@ -116,10 +116,14 @@ def _patch_means(pts: np.ndarray, nrm: np.ndarray, k: int, luminaires, caster, r
                                            emitter_subdivision, shadow_samples, return_bound=True,
                                            far_field_tolerance=far_field_tolerance, light_cull=light_cull,
                                            return_culling=True, roulette_share=roulette_share)
-        mean_E = E_b.reshape(e - s, k, J).mean(axis=1)
-        del E_b  # each point array goes as soon as its mean is made (the dense arrays are the peak)
-        mean_b = b_b.reshape(e - s, k, J).mean(axis=1)
-        del b_b
+        if k == 1:  # one point per patch (the centroid): its values are the means, no copy
+            mean_E, mean_b = E_b, b_b
+            del E_b, b_b
+        else:
+            mean_E = E_b.reshape(e - s, k, J).mean(axis=1)
+            del E_b  # each point array goes as soon as its mean is made (the dense arrays are the peak)
+            mean_b = b_b.reshape(e - s, k, J).mean(axis=1)
+            del b_b
         reports.append(rep.mean_over(k) if rep is not None else None)
         del rep
         if len(starts) == 1:
