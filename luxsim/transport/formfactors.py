@@ -145,8 +145,8 @@ def monte_carlo_raw(patches: Patches, caster: RayCaster, rays_per_patch: int,
             origins, nrm = origins.reshape(-1, 3), nrm.reshape(-1, 3)
             origins += caster.offset_m * nrm
         else:  # the patch's triangle pushed off along its normal, in the caster's float32 frame
-            # (where Embree traces: float32 round-off there, ~3e-8 of the extent, is far below
-            # the push-off, 1e-6 of it)
+            # (where Embree traces: the points' round-off there, a few float32 ulps of coordinates
+            # at most half the extent, <= 2e-7 of the extent, stays below the push-off, 1e-6 of it)
             lifted = caster.local_corners(patches.corners_m[s:e] + caster.offset_m * patches.normals[s:e, None, :])
             origins = points_on_triangles(lifted, n, rng, dtype=np.float32).reshape(-1, 3)
         # float32 directions (Embree's precision), their strata in a random order per patch:
