@@ -412,6 +412,9 @@ class _Cells:
         ``cell`` (broadcast against ``ab[..., 0]``)."""
         u = ab[..., 0:1].astype(np.float64) / n
         v = ab[..., 1:2].astype(np.float64) / n
+        if self.M == 1 and np.broadcast_shapes(np.shape(cell), ab.shape[:-1]) == ab.shape[:-1]:
+            # one cell (a rectangle): its vectors broadcast, not gathered per point (same values)
+            return self.base[0] + u * self.e1[0] + v * self.e2[0]
         return self.base[cell] + u * self.e1[cell] + v * self.e2[cell]
 
     def lattice(self, level: int) -> np.ndarray:
@@ -899,15 +902,20 @@ class _Refiner:
         k1, k0 = (cvis == 1).any(axis=1), (cvis == 0).any(axis=1)
         flat = k1 ^ k0
         cval = np.where(flat[:, None], k1[:, None].astype(np.float64), cval)
-        qp, qw = cl.rule()
-        nq = len(qw)
-        wq = _kernel(np.repeat(x[rec], nq, 0), np.repeat(nx[rec], nq, 0),
-                     np.einsum("qk,fkc->fqc", qp, corners).reshape(-1, 3),
-                     np.repeat(cl.normal[t], nq, 0)).reshape(F, nq) * qw[None]
-        wsum = wq.sum(axis=1)
-        cbar = np.where(wsum > 0, np.einsum("fq,qk,fk->f", wq, qp, cval) / np.maximum(wsum, 1e-300),
-                        cval.mean(axis=1))
-        cbar = np.where(flat, cval[:, 0], cbar)
+        # the w-weighted mean of c: the corners' common value where they agree (most pieces:
+        # the verified uniform ones), else from the quadrature rule on the piece
+        cbar = cval[:, 0].copy()
+        mix = np.flatnonzero(~flat)
+        if len(mix):
+            qp, qw = cl.rule()
+            nq = len(qw)
+            rm, cm, cv = rec[mix], corners[mix], cval[mix]
+            wq = _kernel(np.repeat(x[rm], nq, 0), np.repeat(nx[rm], nq, 0),
+                         np.einsum("qk,fkc->fqc", qp, cm).reshape(-1, 3),
+                         np.repeat(cl.normal[t[mix]], nq, 0)).reshape(len(mix), nq) * qw[None]
+            wsum = wq.sum(axis=1)
+            cbar[mix] = np.where(wsum > 0, np.einsum("fq,qk,fk->f", wq, qp, cv) / np.maximum(wsum, 1e-300),
+                                 cv.mean(axis=1))
         cy = np.where(flat[piece], cval[piece, 0], np.einsum("sk,sk->s", phi, cval[piece]))
         term = w * (vis - cy)  # each stratum's correction
         corr = weight * np.bincount(piece, weights=term, minlength=F) / k
