@@ -360,3 +360,21 @@ def test_presets_resolve_the_cie171_5_7_penumbra(preset, tol):
         worst = max(worst, float(np.abs(rel[:, ref > 0]).max()))
     print(f"{preset}: {rays} sensor shadow rays, worst |error| {worst:.3%}")
     assert worst <= tol
+
+
+def test_test_ray_strata_fit_each_piece_whatever_the_mix_of_shapes():
+    """The test rays' jittered strata (``_Refiner._strata``): pieces of different aspects in one
+    call get grids shaped like each of them (m_u x m_v about the aspect).  Every point lies in
+    the unit square, and point k lies in stratum k of its piece's grid (row-major): a square
+    4 x 4, a piece 16x longer along e1 16 x 1, one 16x longer along e2 1 x 16."""
+    from luxsim.luminaires.area import _Refiner
+    refiner = _Refiner.__new__(_Refiner)  # only the piece shape is read
+    refiner.S = 4
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    corners = np.stack([sq, sq * [4, 0.25, 1], sq * [0.25, 4, 1], sq])
+    T = 16
+    u = refiner._strata({"corners": corners}, T, np.random.default_rng(0))
+    assert u.shape == (4, T, 2) and (u >= 0).all() and (u < 1).all()
+    for piece, (mu, mv) in enumerate([(4, 4), (16, 1), (1, 16), (4, 4)]):
+        cell = np.floor(u[piece, :, 0] * mu) * mv + np.floor(u[piece, :, 1] * mv)
+        assert (cell.astype(int) == np.arange(mu * mv)).all(), piece  # point k in stratum k, row-major

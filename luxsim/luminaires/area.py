@@ -520,18 +520,15 @@ class _Cells:
         if self.shape == 3:
             su = np.sqrt(u)
             return np.stack([1.0 - su, v * su, su * (1.0 - v)], axis=-1)
-        return np.stack([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v], axis=-1)
+        return _bilinear(u, v)
 
     def rule(self) -> tuple[np.ndarray, np.ndarray]:
         """A degree-5 quadrature rule on a piece: corner weights of its points (Q, shape) and
         its weights (Q,), summing to 1 (triangle: Radon's 7 points; parallelogram: 3 x 3
-        Gauss-Legendre)."""
+        Gauss-Legendre: module constants, the same for every cell)."""
         if self.shape == 3:
             return _Q7_POINTS, _Q7_WEIGHTS
-        x, w = np.polynomial.legendre.leggauss(3)
-        x, w = 0.5 * (x + 1.0), 0.5 * w
-        U, V = np.meshgrid(x, x, indexing="ij")
-        return self.basis(np.stack([U.ravel(), V.ravel()], axis=-1)), np.outer(w, w).ravel()
+        return _Q9_POINTS, _Q9_WEIGHTS
 
 
 def _unique_rows(pts: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -758,9 +755,10 @@ class _Refiner:
         mv = np.maximum(T // mu, 1)
         out = rng.random((len(cn), T, 2))
         shape_key = mu * (T + 1) + mv
-        for key in np.unique(shape_key):  # few distinct grid shapes
+        keys = np.unique(shape_key)
+        for key in keys:  # few distinct grid shapes (often one: equal pieces of one emitter)
             a, b = divmod(int(key), T + 1)
-            sel = np.flatnonzero(shape_key == key)
+            sel = slice(None) if len(keys) == 1 else np.flatnonzero(shape_key == key)
             n = int(a * b)
             gi, gj = np.meshgrid(np.arange(a), np.arange(b), indexing="ij")
             grid = np.stack([gi.ravel() / a, gj.ravel() / b], axis=-1)  # (n, 2) cell origins
@@ -805,9 +803,12 @@ class _Refiner:
         """Corner values (1 visible, 0 blocked, 2 below the receiver's horizon) of vertex keys
         (..., with the receiver); the unknown ones are cast now, once each, in one call."""
         ck = self._ck
-        pos = np.searchsorted(ck, keys)
-        known = (ck[np.minimum(pos, len(ck) - 1)] == keys) if len(ck) else np.zeros(keys.shape, dtype=bool)
-        new = np.unique(keys[~known])
+        if len(ck):
+            pos = np.searchsorted(ck, keys)
+            new = np.unique(keys[~(ck[np.minimum(pos, len(ck) - 1)] == keys)])
+        else:  # the first corners: receiver-major, so sorting each row often sorts them all
+            flat = np.sort(keys, axis=-1).ravel() if keys.size else keys.ravel()
+            new = flat if (np.diff(flat) > 0).all() else np.unique(flat)
         if len(new):
             x, nx = self._x, self._nx
             nr = new // self.key_span
@@ -949,6 +950,22 @@ _Q7_POINTS = np.array([[1 / 3, 1 / 3, 1 / 3],
 _Q7_WEIGHTS = np.array([0.225] + [0.1323941527885062] * 3 + [0.1259391805448271] * 3)
 
 
+def _bilinear(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear weights (S, 4) of a parallelogram's corners at unit-square coordinates."""
+    return np.stack([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v], axis=-1)
+
+
+def _gauss_square_rule() -> tuple[np.ndarray, np.ndarray]:
+    """3 x 3 Gauss-Legendre on the unit square: corner weights (9, 4) and weights (9,)."""
+    x, w = np.polynomial.legendre.leggauss(3)
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    U, V = np.meshgrid(x, x, indexing="ij")
+    return _bilinear(U.ravel(), V.ravel()), np.outer(w, w).ravel()
+
+
+_Q9_POINTS, _Q9_WEIGHTS = _gauss_square_rule()
+
+
 def _kernel(x: np.ndarray, nx: np.ndarray, y: np.ndarray, m: np.ndarray) -> np.ndarray:
     """``cos_r cos_e / r^2`` (1/m^2) from receivers ``x`` with normals ``nx`` to emitter points
     ``y`` with emitting normals ``m``, row by row; 0 behind either."""
@@ -972,8 +989,14 @@ def _orient(corners: np.ndarray, cvis: np.ndarray) -> tuple[np.ndarray, np.ndarr
         along_u = np.abs(v[:, 1] - v[:, 0]) + np.abs(v[:, 2] - v[:, 3])
         along_v = np.abs(v[:, 3] - v[:, 0]) + np.abs(v[:, 2] - v[:, 1])
         odd = (along_v > along_u).astype(np.int64)
-    idx = (odd[:, None] + np.arange(S)[None]) % S
-    return np.take_along_axis(corners, idx[..., None], axis=1), np.take_along_axis(cvis, idx, axis=1)
+    turn = np.flatnonzero(odd)  # the others (every piece whose corners agree) stay as they are
+    if not len(turn):
+        return corners, cvis
+    corners, cvis = corners.copy(), cvis.copy()
+    idx = (odd[turn, None] + np.arange(S)[None]) % S
+    corners[turn] = np.take_along_axis(corners[turn], idx[..., None], axis=1)
+    cvis[turn] = np.take_along_axis(cvis[turn], idx, axis=1)
+    return corners, cvis
 
 
 def _allocate(rec: np.ndarray, g: np.ndarray, avail: np.ndarray, Q: int,
