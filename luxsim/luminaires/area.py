@@ -989,7 +989,7 @@ def _orient(corners: np.ndarray, cvis: np.ndarray) -> tuple[np.ndarray, np.ndarr
         along_u = np.abs(v[:, 1] - v[:, 0]) + np.abs(v[:, 2] - v[:, 3])
         along_v = np.abs(v[:, 3] - v[:, 0]) + np.abs(v[:, 2] - v[:, 1])
         odd = (along_v > along_u).astype(np.int64)
-    turn = np.flatnonzero(odd)  # the others (every piece whose corners agree) stay as they are
+    turn = np.flatnonzero(odd)  # odd 0 (all whose corners agree, most of the pieces) stay as they are
     if not len(turn):
         return corners, cvis
     corners, cvis = corners.copy(), cvis.copy()
