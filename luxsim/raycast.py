@@ -219,15 +219,10 @@ class RayCaster:
     def _closest(self, origins_m, directions, normals, offset_m, unit_directions: bool,
                  distances: bool, local_origins: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """:meth:`intersect` (``distances``) or :meth:`hit_triangles` (distance None)."""
-        if local_origins:  # recentred by the caller
-            o = np.asarray(origins_m).reshape(-1, 3)
-            d = np.asarray(directions).reshape(-1, 3)
-            if d.dtype != np.float32:
-                d = d.astype(np.float64, copy=False)
-        elif normals is not None:
+        if normals is not None and not local_origins:
             o, d = self._prepare(origins_m, directions, normals, offset_m)  # recentred, pushed off
-        else:  # recentred batch by batch, in the pool's threads
-            o = np.asarray(origins_m, dtype=np.float64).reshape(-1, 3)
+        else:  # recentred by the caller (local origins, kept in their dtype) or batch by batch in the pool
+            o = np.asarray(origins_m, dtype=None if local_origins else np.float64).reshape(-1, 3)
             d = np.asarray(directions).reshape(-1, 3)
             if d.dtype != np.float32:  # float32 directions stay float32 (Embree's own precision)
                 d = d.astype(np.float64, copy=False)
