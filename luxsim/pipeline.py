@@ -58,6 +58,7 @@ from .spectral import spectral_setup
 from .target import solve_to_target
 from .transport.direct import (PAIR_BLOCK, PROBE_FAR_FIELD_TOLERANCE, PROBE_LIGHT_CULL, ROULETTE_MIN_LUMINAIRES,
                                SENSOR_NEAR_FIELD_SIDES, direct_illuminance)
+from .transport.ff_correction import closure_tolerance
 from .transport.formfactors import split_form_factors
 from .transport.light_culling import culling_summary, kept_pair_share
 from .transport.patch_direct import patch_direct_illuminance
@@ -248,7 +249,8 @@ def prepare(stage_or_path: str | os.PathLike | Scene | object, quality: str | Qu
         ff, halves = split_form_factors(patches, caster, q.form_factor_method, rays_per_patch=q.rays_per_patch,
                                         hemicube_resolution=q.hemicube_resolution, closed=scene.closed,
                                         rng_a=stage_rng(seed, "form_factors_a"),
-                                        rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"))
+                                        rng_b=stage_rng(seed, "form_factors_b"), rng_near=stage_rng(seed, "near_field"),
+                                        closure_tolerance=closure_tolerance(q.tolerance))
     if ff.correction is not None:
         warnings.extend(ff.correction.warnings())
     clock.lap("form_factors")

@@ -26,7 +26,7 @@ from embreex.mesh_construction import TriangleMesh as _TriangleMesh
 if TYPE_CHECKING:  # typing only: the mesh module does not depend on ray casting, nor this on it
     from .mesh import Patches
 
-__all__ = ["RayCaster", "resolve_hits", "origin_offset_m", "default_threads"]
+__all__ = ["RayCaster", "resolve_hits", "origin_offset_m", "default_threads", "thread_cap"]
 
 _CHUNK = 1 << 20  # rays per Embree call: bounds the temporary float32 copies
 _MIN_BATCH = 1 << 14  # below this many rays per thread, threading costs more than it gains
@@ -70,6 +70,12 @@ def forked_worker_reset() -> None:
 
 #: The most threads a query runs on (1 in a forked worker: :func:`forked_worker_reset`).
 _THREAD_CAP = [1 << 30]
+
+
+def thread_cap() -> int:
+    """The most threads any pool of this process may use: 1 in a forked worker
+    (:func:`forked_worker_reset`: the parent's pool threads do not exist there), else unbounded."""
+    return _THREAD_CAP[0]
 
 
 def _run_batches(fn, n_rays: int, threads: int) -> None:

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from luxsim.transport.ff_correction import _dot, _pcg, balance_symmetric
@@ -97,3 +98,56 @@ def test_balance_leaves_empty_and_dark_rows_at_zero_and_meets_the_rest():
     live[[0, 77]] = False
     got = d * (G @ d)
     assert np.max(np.abs(got[live] - target[live]) / target[live]) < 1e-12
+
+
+def test_row_block_product_equals_the_plain_product_bit_for_bit():
+    """The balancing's threaded product: the rows cut into blocks of equal entries, each row's
+    sum the same loop as scipy's, so every value is the plain product's bit for bit, whatever
+    the number of blocks -- including empty rows at the cuts and a matrix too small to cut."""
+    from luxsim.transport.ff_correction import PARALLEL_PRODUCT_MIN_NNZ, RowBlockProduct
+    n = 40_000
+    rng = np.random.default_rng(11)
+    counts = rng.integers(0, 80, n) * (np.arange(n) % 7 != 0)  # ~40 entries a row, every 7th row empty
+    rows = np.repeat(np.arange(n), counts)
+    M = sp.csr_matrix((rng.random(len(rows)), (rows, rng.integers(0, n, len(rows)))), shape=(n, n))
+    assert M.nnz >= PARALLEL_PRODUCT_MIN_NNZ
+    v = np.random.default_rng(12).normal(size=n)
+    plain = M @ v
+    for threads in (1, 2, 3, 4):
+        product = RowBlockProduct(M, threads=threads)
+        assert len(product.blocks) == (threads if threads > 1 else 0)
+        assert product.cuts == sorted(product.cuts) if product.blocks else True
+        np.testing.assert_array_equal(product(v), plain)
+    small = M[:100]
+    assert not RowBlockProduct(small, threads=4).blocks  # below the threshold: the plain product
+    np.testing.assert_array_equal(RowBlockProduct(small, threads=4)(v), small @ v)
+
+
+def test_a_looser_closure_moves_a_furnace_by_at_most_its_stated_bound():
+    """The derivation of ``closure_tolerance``.  After the balancing every row of a closed scene's
+    F is within delta below 1 and none above it (balanced to 1 - delta / 2 within delta / 2), so a
+    furnace (uniform rho, uniform emission) is off its exact B* = rho E0 / (1 - rho) by at most
+    delta rho / (1 - rho) of B*: e = rho F e + rho (F 1 - 1) B* gives |e| <= rho delta B* / (1 - rho).
+    Checked with a direct solve at three tolerances; F stays reciprocal (no row needed the clamp);
+    and each preset's balancing tolerance is 1e-3 of its solver tolerance."""
+    from luxsim.quality import PRESETS
+    from luxsim.transport.ff_correction import CLOSURE_TOLERANCE_MIN, closure_tolerance, correct_form_factors
+    n = 300
+    rng = np.random.default_rng(21)
+    F = _sampled(n, 22)
+    area = rng.uniform(0.05, 5.0, n)
+    rho, E0 = 0.95, 100.0
+    exact = rho * E0 / (1.0 - rho)
+    for delta in (1e-4, 1e-7, 1e-10):
+        out, rep = correct_form_factors(F, area, np.ones(n), rtol=delta)
+        rows = np.asarray(out.sum(axis=1)).ravel()
+        assert rows.max() <= 1.0 + 1e-12 and rows.min() >= 1.0 - delta  # one-sided: no flux created
+        assert rep.rows_clamped == 0  # balanced from below: no row needed the clamp
+        G = sp.diags(area) @ out
+        assert abs(G - G.T).max() <= 1e-13 * abs(G).max()  # so reciprocity is exact to round-off
+        B = np.linalg.solve(np.eye(n) - rho * out.toarray(), np.full(n, rho * E0))
+        err = np.max(np.abs(B - exact)) / exact
+        assert err <= delta * rho / (1.0 - rho) + 1e-12, (delta, err)
+    for q in PRESETS.values():
+        assert closure_tolerance(q.tolerance) == max(1e-3 * q.tolerance, CLOSURE_TOLERANCE_MIN)
+    assert closure_tolerance(PRESETS["draft"].tolerance) == pytest.approx(1e-7)

@@ -567,3 +567,26 @@ def test_rows_the_balancing_leaves_above_one_are_scaled_down_to_one(monkeypatch)
     assert rows.max() <= 1.0 + 1e-12
     assert rep.rows_clamped == 1 and rep.max_clamped_excess == pytest.approx(1.5 * (0.5 + 0.3) - 1.0)
     assert any("scaled down to 1" in w for w in rep.warnings())
+
+
+def test_the_mean_of_the_halves_reports_the_rows_either_half_had_to_clamp(monkeypatch):
+    """The solve warns from the mean's correction report, so it must carry what either half's
+    balancing could not meet (rows scaled down to 1), and the tolerance it balanced to."""
+    from luxsim.transport import ff_correction as fc
+    p, cst, _ = _coarse_cube()
+    real = fc.balance_symmetric
+
+    def short_of_one_row(G, t, **kw):  # the first row overshoots its target, as an unmet target does
+        d, steps = real(G, t, **kw)
+        d[0] *= 1.5
+        return d, steps
+
+    monkeypatch.setattr(fc, "balance_symmetric", short_of_one_row)
+    ff, halves = ffm.split_form_factors(p, cst, "monte-carlo", rays_per_patch=64, hemicube_resolution=64, closed=True,
+                                        rng_a=np.random.default_rng(1), rng_b=np.random.default_rng(2),
+                                        closure_tolerance=1e-7)
+    assert all(h.correction.rows_clamped >= 1 for h in halves)
+    assert ff.correction.rows_clamped == max(h.correction.rows_clamped for h in halves)
+    assert ff.correction.max_clamped_excess == max(h.correction.max_clamped_excess for h in halves) > 0.1
+    assert ff.correction.tolerance == 1e-7
+    assert any("scaled down to 1" in w for w in ff.correction.warnings())

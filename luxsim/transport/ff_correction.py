@@ -10,13 +10,17 @@ when they are large (few rays, a broken estimate) instead of hiding them.
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..raycast import default_threads, thread_cap
+
 __all__ = ["FormFactorCorrection", "correct_form_factors", "enforce_reciprocity", "balance_symmetric",
-           "RECIPROCITY_WARN", "CLOSURE_WARN"]
+           "closure_tolerance", "RowBlockProduct", "RECIPROCITY_WARN", "CLOSURE_WARN"]
 
 #: Warn when the flux-weighted reciprocity defect of the sampled estimate exceeds this.
 RECIPROCITY_WARN = 0.25
@@ -24,6 +28,97 @@ RECIPROCITY_WARN = 0.25
 CLOSURE_WARN = 0.02
 #: Row sums above 1 by more than this (rounding) after the balancing are scaled down to 1.
 ROW_CLAMP_SLACK = 1e-12
+#: The balancing's row-sum tolerance as a share of the radiosity solver's (:func:`closure_tolerance`).
+CLOSURE_TOLERANCE_SHARE = 1e-3
+#: The tightest balancing tolerance (and the default): round-off of sums of ~10^2 terms.
+CLOSURE_TOLERANCE_MIN = 1e-12
+
+
+def closure_tolerance(solver_tolerance: float) -> float:
+    """The balancing's relative row-sum tolerance for a solve that stops at ``solver_tolerance``.
+
+    :func:`correct_form_factors` leaves every row of F within delta below its target and none
+    above it.  Such a row-sum error changes the reflected flux by at most delta q / (1 - q) of it
+    (q: the largest rho times row sum; a little flux lost, none created), against the solver's
+    own stated bound tolerance / (1 - q) (``solver.error_bound``): at delta =
+    :data:`CLOSURE_TOLERANCE_SHARE` x tolerance the closure's part is at most 1e-3 of the
+    solver's.  results.json reports both (``form_factor_correction.row_sum_error`` and
+    ``.tolerance``).  Draft (1e-4) balances to 1e-7, standard (1e-6) to 1e-9, reference (1e-9)
+    to 1e-12 (the fixed tolerance before, for every preset).
+
+    Parameters
+    ----------
+    solver_tolerance : float
+        Relative residual at which the radiosity solver stops, dimensionless.
+
+    Returns
+    -------
+    float
+        Relative row-sum tolerance of :func:`balance_symmetric`, dimensionless.
+    """
+    return max(CLOSURE_TOLERANCE_SHARE * float(solver_tolerance), CLOSURE_TOLERANCE_MIN)
+
+
+#: Below this many entries a matrix-vector product runs in the calling thread (a thread hand-off
+#: costs ~0.1 ms; a product of 10^6 entries ~1 ms).
+PARALLEL_PRODUCT_MIN_NNZ = 1 << 20
+
+_PRODUCT_POOLS: dict[int, ThreadPoolExecutor] = {}
+_PRODUCT_LOCK = threading.Lock()
+
+
+def _product_pool(n: int) -> ThreadPoolExecutor:
+    """The pool of the row blocks' products: its own threads, not the ray threads (a product
+    waits for its blocks; the ray pool's workers may be what is waiting)."""
+    with _PRODUCT_LOCK:
+        if n not in _PRODUCT_POOLS:
+            _PRODUCT_POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-spmv")
+        return _PRODUCT_POOLS[n]
+
+
+class RowBlockProduct:
+    """v -> M v for a CSR matrix, its rows cut into blocks of equal entries run on threads.
+
+    scipy's CSR product releases the GIL, so the blocks run side by side; each row's sum is
+    the same loop over the same entries as in ``M @ v``, so the result is bit-identical to it
+    whatever the number of threads.  The blocks are views of ``M``'s arrays (only their row
+    pointers are copied).  Used by the balancing (:func:`balance_symmetric`): when the other
+    half's estimate is still casting or balancing, the blocks share the cores with it; when it
+    is done, this one gets both (before, one core idled for the last ~0.5 s of the stage).
+
+    Parameters
+    ----------
+    M : scipy.sparse.csr_matrix (n, m)
+    threads : int, optional
+        Blocks (default :func:`luxsim.raycast.default_threads`; 1 in a forked worker).
+    """
+
+    def __init__(self, M: sp.csr_matrix, threads: int | None = None) -> None:
+        self.M = M
+        n = min(int(threads if threads is not None else default_threads()), thread_cap())
+        self.cuts: list[int] = []
+        self.blocks: list[sp.csr_matrix] = []
+        if n > 1 and M.nnz >= PARALLEL_PRODUCT_MIN_NNZ and M.shape[0] >= n:
+            # row boundaries at equal shares of the entries (the product's cost)
+            cuts = np.searchsorted(M.indptr, np.linspace(0, M.nnz, n + 1)[1:-1]).tolist()
+            self.cuts = [0] + sorted(set(min(max(int(c), 1), M.shape[0] - 1) for c in cuts)) + [M.shape[0]]
+            for r0, r1 in zip(self.cuts[:-1], self.cuts[1:]):
+                a, b = int(M.indptr[r0]), int(M.indptr[r1])
+                self.blocks.append(sp.csr_matrix((M.data[a:b], M.indices[a:b], M.indptr[r0:r1 + 1] - a),
+                                                 shape=(r1 - r0, M.shape[1])))
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        if not self.blocks:
+            return self.M @ v
+        out = np.empty(self.M.shape[0], dtype=np.result_type(self.M.dtype, v.dtype))
+
+        def block(k: int) -> None:
+            out[self.cuts[k]:self.cuts[k + 1]] = self.blocks[k] @ v
+
+        pool = _product_pool(len(self.blocks))
+        for f in [pool.submit(block, k) for k in range(len(self.blocks))]:
+            f.result()
+        return out
 
 
 @dataclass(frozen=True)
@@ -55,6 +150,8 @@ class FormFactorCorrection:
         a ceiling), scaled down to 1 so that no patch reflects more than it receives.
     max_clamped_excess : float
         Largest (row sum - 1) of those before the clamp.
+    tolerance : float
+        The balancing's relative row-sum tolerance (:func:`closure_tolerance`).
     """
 
     reciprocity_defect: float
@@ -66,6 +163,7 @@ class FormFactorCorrection:
     max_row_excess: float = 0.0
     rows_clamped: int = 0
     max_clamped_excess: float = 0.0
+    tolerance: float = CLOSURE_TOLERANCE_MIN
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -132,7 +230,7 @@ def _reciprocity_defect(F: sp.csr_matrix, G: sp.csr_matrix, A: np.ndarray) -> fl
 
 
 def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndarray,
-                         iterations: int = 200, rtol: float = 1e-12, weighting: str = "variance"
+                         iterations: int = 200, rtol: float = CLOSURE_TOLERANCE_MIN, weighting: str = "variance"
                          ) -> tuple[sp.csr_matrix, FormFactorCorrection]:
     """Make a sampled form-factor matrix reciprocal with prescribed row sums.
 
@@ -150,7 +248,8 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     iterations : int
         Maximum Newton steps of the scaling (:func:`balance_symmetric`).
     rtol : float
-        Stop when every row sum is within this relative tolerance.
+        Every row sum ends within this relative tolerance below its target, none above it
+        (:func:`closure_tolerance`).
     weighting : {"variance", "mean"}
         How the two estimates of each pair are combined.
 
@@ -164,7 +263,12 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     before = np.asarray(F.sum(axis=1)).ravel()
     G = _symmetric_estimate(F, A, weighting)
     target = A * np.asarray(row_sums, dtype=np.float64)
-    d, sweeps = balance_symmetric(G, target, rtol=rtol, max_steps=iterations)
+    # balanced to (1 - rtol / 2) of the targets within rtol / 2: every row ends at most rtol below
+    # its target and never above it, so only a target the balancing cannot meet needs the clamp
+    # below (which would break reciprocity), and D G D stays reciprocal to round-off; the rows'
+    # error is one-sided (a little flux lost, none created) and at most rtol
+    half = 0.5 * float(rtol)
+    d, sweeps = balance_symmetric(G, target * (1.0 - half), rtol=half, max_steps=iterations)
     # diag(1/A) D G D, entry by entry: (d_i / A_i) G_ij d_j (the products' own order)
     scale_rows = (1.0 / np.where(A > 0, A, 1.0)) * d
     out = sp.csr_matrix(((np.repeat(scale_rows, np.diff(G.indptr)) * G.data) * d[G.indices],
@@ -173,8 +277,8 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
     after = np.asarray(out.sum(axis=1)).ravel()
     over = after > 1.0 + ROW_CLAMP_SLACK  # physical by construction: no row may sum above 1
     clamped_excess = float((after[over] - 1.0).max()) if over.any() else 0.0
-    if over.any():
-        out = (sp.diags(np.where(over, 1.0 / np.where(over, after, 1.0), 1.0)) @ out).tocsr()
+    if over.any():  # in place, row by row (a copy of the matrix would cost a pass over it)
+        out.data *= np.repeat(np.where(over, 1.0 / np.where(over, after, 1.0), 1.0), np.diff(out.indptr))
         after = np.asarray(out.sum(axis=1)).ravel()
     change = np.abs(after - before)
     report = FormFactorCorrection(
@@ -184,7 +288,7 @@ def correct_form_factors(F: sp.spmatrix, areas_m2: np.ndarray, row_sums: np.ndar
         row_sum_error=float(np.abs(after - np.asarray(row_sums)).max()) if len(after) else 0.0,
         sweeps=int(sweeps), rows_above_one=int(np.count_nonzero(before > 1.0 + 1e-12)),
         max_row_excess=float(max(before.max() - 1.0, 0.0)) if len(before) else 0.0,
-        rows_clamped=int(np.count_nonzero(over)), max_clamped_excess=clamped_excess)
+        rows_clamped=int(np.count_nonzero(over)), max_clamped_excess=clamped_excess, tolerance=float(rtol))
     return out, report
 
 
@@ -315,6 +419,7 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
     if not len(idx):
         return d, 0
     Gs = G if len(idx) == len(t_all) else _principal_submatrix(G, keep, idx)
+    product = RowBlockProduct(Gs)  # every Gs @ v below: bit-identical, on the free cores
     t = t_all[idx]
     x = np.ones(len(idx))
     steps = 0
@@ -322,12 +427,12 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
     def rel_error(Gx: np.ndarray) -> float:
         return float(np.max(np.abs(x * Gx - t) / t))
 
-    Gx = Gs @ x
+    Gx = product(x)
     for _ in range(warm_sweeps):
         if rel_error(Gx) < rtol:
             break
         x = np.sqrt(x * t / np.maximum(Gx, 1e-300))
-        Gx = Gs @ x
+        Gx = product(x)
         steps += 1
     diag_G = Gs.diagonal()
     for _ in range(max_steps):
@@ -337,16 +442,16 @@ def balance_symmetric(G: sp.csr_matrix, target: np.ndarray, rtol: float = 1e-12,
         dg = Gx / x
         # the forcing term: err (quadratic convergence), but no tighter than the step needs to
         # land within rtol (the new error is about forcing x err): the last step's CG stops early
-        delta = _pcg(lambda v, dg=dg: dg * v + Gs @ v, 1.0 / (dg + diag_G), t / x - Gx,
+        delta = _pcg(lambda v, dg=dg: dg * v + product(v), 1.0 / (dg + diag_G), t / x - Gx,
                      rtol=min(0.1, max(err, 0.1 * rtol / err, 1e-14)), maxiter=200)
         neg = delta < 0
         alpha = min(1.0, 0.95 * float(np.min(x[neg] / -delta[neg]))) if neg.any() else 1.0
         x_new = x + alpha * delta
-        Gx_new = Gs @ x_new
+        Gx_new = product(x_new)
         steps += 1
         if not np.all(np.isfinite(x_new)) or rel_error(Gx_new) > err and alpha < 1e-3:
             x = np.sqrt(x * t / np.maximum(Gx, 1e-300))  # stalled: a fixed-point sweep instead
-            Gx = Gs @ x
+            Gx = product(x)
             continue
         x, Gx = x_new, Gx_new
     d[idx] = x

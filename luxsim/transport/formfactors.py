@@ -49,7 +49,7 @@ from ..seeds import require_rng
 from ..raycast import RayCaster, resolve_hits
 from ..sampling import cosine_hemisphere, points_on_triangles
 from .ff_analytic import analytic_raw, near_field_form_factors
-from .ff_correction import FormFactorCorrection, correct_form_factors, enforce_reciprocity
+from .ff_correction import CLOSURE_TOLERANCE_MIN, FormFactorCorrection, correct_form_factors, enforce_reciprocity
 from .hemicube import hemicube_pixel_count, hemicube_raw
 
 __all__ = ["FormFactors", "FORM_FACTOR_METHODS", "compute_form_factors", "split_form_factors",
@@ -340,8 +340,8 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
                          hemicube_origins: str = "centroid", analytic_points: int = 16,
                          analytic_visibility: bool = True,
                          near_field_values: (tuple[np.ndarray, np.ndarray, np.ndarray]
-                                             | Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]] | None) = None
-                         ) -> FormFactors:
+                                             | Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]] | None) = None,
+                         closure_tolerance: float = CLOSURE_TOLERANCE_MIN) -> FormFactors:
     """Form factors by the named method, near field replaced, reciprocity and closure enforced.
 
     Parameters
@@ -385,6 +385,9 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
         share one near field between several estimates of the same patches (e.g. two
         half-ray Monte Carlo estimates); or a callable returning them, called only when they
         are needed (after the rays: e.g. the ``result`` of a future computing them meanwhile).
+    closure_tolerance : float
+        Relative row-sum tolerance of the reciprocity and closure balancing, dimensionless
+        (:func:`luxsim.transport.ff_correction.closure_tolerance` of the solver's tolerance).
 
     Returns
     -------
@@ -429,7 +432,7 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
     # fractions (<= 1); only the analytic near-field quadrature, on finely tessellated curved
     # surfaces, can push a row past 1 by its rounding -- the target clips it (and says so)
     target = np.ones(N) if closed else np.minimum(raw_rows, 1.0)
-    F, correction = correct_form_factors(raw, A, target)
+    F, correction = correct_form_factors(raw, A, target, rtol=closure_tolerance)
     per_patch = analytic_points if method == "analytic" else samples
     return FormFactors(F, raw_rows, int(per_patch), int(n_rays), escape, method=method,
                        memory_bytes=int(need), near_field_pairs=n_nf, closed=bool(closed), correction=correction)
@@ -443,13 +446,17 @@ def _worse(a: FormFactorCorrection, b: FormFactorCorrection) -> FormFactorCorrec
         closure_correction_mean=max(a.closure_correction_mean, b.closure_correction_mean),
         row_sum_error=max(a.row_sum_error, b.row_sum_error), sweeps=a.sweeps + b.sweeps,
         rows_above_one=max(a.rows_above_one, b.rows_above_one),
-        max_row_excess=max(a.max_row_excess, b.max_row_excess))
+        max_row_excess=max(a.max_row_excess, b.max_row_excess),
+        rows_clamped=max(a.rows_clamped, b.rows_clamped),
+        max_clamped_excess=max(a.max_clamped_excess, b.max_clamped_excess),
+        tolerance=max(a.tolerance, b.tolerance))
 
 
 def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays_per_patch: int,
                        hemicube_resolution: int, closed: bool | None,
                        rng_a: np.random.Generator, rng_b: np.random.Generator,
-                       rng_near: np.random.Generator | None = None
+                       rng_near: np.random.Generator | None = None,
+                       closure_tolerance: float = CLOSURE_TOLERANCE_MIN
                        ) -> tuple[FormFactors, tuple[FormFactors, ...]]:
     """Form factors with their own Monte Carlo error: two independent half-ray estimates.
 
@@ -481,6 +488,8 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
         The two halves' streams.
     rng_near : numpy.random.Generator, optional
         The near field's stream (unused with one ring: it is deterministic).
+    closure_tolerance : float
+        See :func:`compute_form_factors`.
 
     Returns
     -------
@@ -491,7 +500,8 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
     """
     if method != "monte-carlo":
         ff = compute_form_factors(patches, caster, method, rays_per_patch=rays_per_patch,
-                                  hemicube_resolution=hemicube_resolution, rng=rng_a, closed=closed)
+                                  hemicube_resolution=hemicube_resolution, rng=rng_a, closed=closed,
+                                  closure_tolerance=closure_tolerance)
         return ff, ()
     na = max(1, rays_per_patch // 2)
     nb = max(1, rays_per_patch - na)
@@ -499,16 +509,17 @@ def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays
         with ThreadPoolExecutor(max_workers=2, thread_name_prefix="luxsim-ff") as ex:
             nf = ex.submit(near_field_form_factors, patches, 1, caster=caster, rng=rng_near)
             job_a = ex.submit(compute_form_factors, patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a,
-                              closed=closed, near_field_values=nf.result)
+                              closed=closed, near_field_values=nf.result,
+                              closure_tolerance=closure_tolerance)
             fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
-                                      near_field_values=nf.result)
+                                      near_field_values=nf.result, closure_tolerance=closure_tolerance)
             fa = job_a.result()
     else:
         nfv = near_field_form_factors(patches, 1, caster=caster, rng=rng_near)
         fa = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=na, rng=rng_a, closed=closed,
-                                  near_field_values=nfv)
+                                  near_field_values=nfv, closure_tolerance=closure_tolerance)
         fb = compute_form_factors(patches, caster, "monte-carlo", rays_per_patch=nb, rng=rng_b, closed=closed,
-                                  near_field_values=nfv)
+                                  near_field_values=nfv, closure_tolerance=closure_tolerance)
     wa = na / (na + nb)
     if na == nb:  # 0.5 a + 0.5 b = 0.5 (a + b) exactly (halving is exact): one pass fewer
         F = (fa.matrix + fb.matrix).tocsr()
