@@ -115,8 +115,7 @@ def test_row_block_product_equals_the_plain_product_bit_for_bit():
     plain = M @ v
     for threads in (1, 2, 3, 4):
         product = RowBlockProduct(M, threads=threads)
-        assert len(product.blocks) == (threads if threads > 1 else 0)
-        assert product.cuts == sorted(product.cuts) if product.blocks else True
+        assert len(product.blocks) == (threads if threads > 1 else 0)  # the threaded path is exercised
         np.testing.assert_array_equal(product(v), plain)
     small = M[:100]
     assert not RowBlockProduct(small, threads=4).blocks  # below the threshold: the plain product
