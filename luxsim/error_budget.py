@@ -56,7 +56,10 @@ Every sensor's ``ci95_lux`` is
   10-100x the actual error (docs/hierarchical.md).
 * **not included** (known, reported elsewhere, or the subject of open work): the solver
   residual (reported as ``solver.error_bound``, at most the preset's tolerance, far below the
-  sampled part); the shadow resolution of a split photometric opening (one shadow ray per
+  sampled part); the form factors' closure (every row at most
+  ``error.form_factor_correction.row_sum_error`` below its target, none above: a flux error of at
+  most that x q / (1 - q), 1e-3 of the solver's, :func:`luxsim.transport.ff_correction.closure_tolerance`);
+  the shadow resolution of a split photometric opening (one shadow ray per
   sub-source, the quadrature bound covers the emission, not the shadow's edge).
 
 ``CI95_CONTENTS`` repeats this in one sentence for results.json and the command line; the
@@ -87,7 +90,9 @@ CI95_CONTENTS = (
     "the sensor + the patches' skipped bounds through the inter-reflection: ci95_culling_lux); direct "
     "light from area emitters and point sources is exact where its visibility was decided and no "
     "luminaire of positive bound was culled (per sensor: direct_exact); NOT included: the solver residual "
-    "(see solver.error_bound) and the shadow resolution of a split photometric opening. Defined in "
+    "(see solver.error_bound), the form factors' closure (rows at most "
+    "error.form_factor_correction.row_sum_error below their targets, 1e-3 of the solver's tolerance) "
+    "and the shadow resolution of a split photometric opening. Defined in "
     "luxsim/error_budget.py")
 
 #: Appended to the note when the hierarchical solver ran (see the module docstring).
