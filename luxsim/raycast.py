@@ -31,7 +31,7 @@ __all__ = ["RayCaster", "resolve_hits", "origin_offset_m", "default_threads", "t
 _CHUNK = 1 << 20  # rays per Embree call: bounds the temporary float32 copies
 _MIN_BATCH = 1 << 14  # below this many rays per thread, threading costs more than it gains
 
-_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS: dict[tuple[str, int], ThreadPoolExecutor] = {}
 _POOL_LOCK = threading.Lock()
 
 
@@ -43,13 +43,20 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def thread_pool(n: int) -> ThreadPoolExecutor:
-    """The shared pool of ``n`` worker threads (ray batches; also GIL-free numpy work that casts
-    no rays itself, such as light culling's per-chunk selection)."""
+def thread_pool(n: int, purpose: str = "ray") -> ThreadPoolExecutor:
+    """The shared pool of ``n`` worker threads for ``purpose``.
+
+    ``"ray"``: ray batches, and GIL-free numpy work that casts no rays itself, such as light
+    culling's per-chunk selection.  Work that waits on a pool's tasks gets a pool of its own, so
+    that no pool's worker waits on that same pool (a deadlock once every worker waits):
+    ``"direct"``, luminaire evaluations side by side, whose shadow rays go to the ray pool;
+    ``"spmv"``, the form-factor balancing's row-block products.
+    """
     with _POOL_LOCK:
-        if n not in _POOLS:
-            _POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-ray")
-        return _POOLS[n]
+        key = (purpose, n)
+        if key not in _POOLS:
+            _POOLS[key] = ThreadPoolExecutor(max_workers=n, thread_name_prefix=f"luxsim-{purpose}")
+        return _POOLS[key]
 
 
 def _batches(n_rays: int, threads: int) -> list[tuple[int, int]]:

@@ -10,14 +10,12 @@ when they are large (few rays, a broken estimate) instead of hiding them.
 
 from __future__ import annotations
 
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..raycast import default_threads, thread_cap
+from ..raycast import default_threads, thread_cap, thread_pool
 
 __all__ = ["FormFactorCorrection", "correct_form_factors", "enforce_reciprocity", "balance_symmetric",
            "closure_tolerance", "RowBlockProduct", "RECIPROCITY_WARN", "CLOSURE_WARN"]
@@ -63,18 +61,6 @@ def closure_tolerance(solver_tolerance: float) -> float:
 #: costs ~0.1 ms; a product of 10^6 entries ~1 ms).
 PARALLEL_PRODUCT_MIN_NNZ = 1 << 20
 
-_PRODUCT_POOLS: dict[int, ThreadPoolExecutor] = {}
-_PRODUCT_LOCK = threading.Lock()
-
-
-def _product_pool(n: int) -> ThreadPoolExecutor:
-    """The pool of the row blocks' products: its own threads, not the ray threads (a product
-    waits for its blocks; the ray pool's workers may be what is waiting)."""
-    with _PRODUCT_LOCK:
-        if n not in _PRODUCT_POOLS:
-            _PRODUCT_POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-spmv")
-        return _PRODUCT_POOLS[n]
-
 
 class RowBlockProduct:
     """v -> M v for a CSR matrix, its rows cut into blocks of equal entries run on threads.
@@ -115,7 +101,7 @@ class RowBlockProduct:
         def block(k: int) -> None:
             out[self.cuts[k]:self.cuts[k + 1]] = self.blocks[k] @ v
 
-        pool = _product_pool(len(self.blocks))
+        pool = thread_pool(len(self.blocks), "spmv")  # not the ray pool: this call waits on it
         for f in [pool.submit(block, k) for k in range(len(self.blocks))]:
             f.result()
         return out

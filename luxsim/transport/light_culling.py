@@ -48,9 +48,7 @@ quadrature bound is (the operator ``(I - rho F)^-1 rho`` is positive).  Both tog
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -320,19 +318,6 @@ def _seed_sequence(rng: np.random.Generator) -> np.random.SeedSequence:
     return np.random.SeedSequence(rng.integers(0, 2 ** 63, size=4).tolist())
 
 
-_EVAL_POOLS: dict[int, ThreadPoolExecutor] = {}
-_EVAL_LOCK = threading.Lock()
-
-
-def _eval_pool(n: int) -> ThreadPoolExecutor:
-    """Threads running luminaire evaluations side by side (not the ray pool: their shadow rays
-    are cast there, and a ray thread waiting on the ray pool could deadlock it)."""
-    with _EVAL_LOCK:
-        if n not in _EVAL_POOLS:
-            _EVAL_POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="luxsim-direct")
-        return _EVAL_POOLS[n]
-
-
 #: Largest candidates per receiver that pass 1 sorts (:func:`first_pass_keep`): receivers whose
 #: other luminaires' bounds already fit the skip rule sort only these.
 FIRST_PASS_CANDIDATES = 128
@@ -591,7 +576,7 @@ def culled_direct(points_m: np.ndarray, normals: np.ndarray, models: list[Lumina
                 for t, values in zip(tasks, map_in_processes(compute, list(zip(tasks, rngs)), procs, min_tasks=MIN_TASKS)):
                     store(t, values)
             elif threads > 1 and len(tasks) > 1:
-                for f in [_eval_pool(threads).submit(one, t, r) for t, r in zip(tasks, rngs)]:
+                for f in [thread_pool(threads, "direct").submit(one, t, r) for t, r in zip(tasks, rngs)]:
                     f.result()
             else:
                 for t, r in zip(tasks, rngs):
