@@ -37,7 +37,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.sparse as sp
@@ -439,17 +439,12 @@ def compute_form_factors(patches: Patches, caster: RayCaster, method: str = "mon
 
 
 def _worse(a: FormFactorCorrection, b: FormFactorCorrection) -> FormFactorCorrection:
-    """Field by field the larger of two corrections (sweeps summed)."""
-    return FormFactorCorrection(
-        reciprocity_defect=max(a.reciprocity_defect, b.reciprocity_defect),
-        closure_correction_max=max(a.closure_correction_max, b.closure_correction_max),
-        closure_correction_mean=max(a.closure_correction_mean, b.closure_correction_mean),
-        row_sum_error=max(a.row_sum_error, b.row_sum_error), sweeps=a.sweeps + b.sweeps,
-        rows_above_one=max(a.rows_above_one, b.rows_above_one),
-        max_row_excess=max(a.max_row_excess, b.max_row_excess),
-        rows_clamped=max(a.rows_clamped, b.rows_clamped),
-        max_clamped_excess=max(a.max_clamped_excess, b.max_clamped_excess),
-        tolerance=max(a.tolerance, b.tolerance))
+    """Field by field the larger of two corrections (sweeps summed): every field, so that a
+    field added to the report cannot be left at its default in the mean's (as the clamped rows
+    once were)."""
+    return FormFactorCorrection(**{
+        f.name: getattr(a, f.name) + getattr(b, f.name) if f.name == "sweeps"
+        else max(getattr(a, f.name), getattr(b, f.name)) for f in fields(FormFactorCorrection)})
 
 
 def split_form_factors(patches: Patches, caster: RayCaster, method: str, *, rays_per_patch: int,
